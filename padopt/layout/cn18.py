@@ -293,7 +293,7 @@ def build(parameters: dict | None = None) -> dict:
     fastened_at = {(r["name"], n) for r in rails for n, f in zip(r["seats"], r["fastened"]) if f}
     slide = p["slide_contact_stiffness_kN_per_mm"] * 1e6  # A15, N/m
     half = p["standard_plate_length_m"] / 2
-    approach_modulus = 1.0 / (1.0 / PLAIN_FASTENER - 1.0 / RAIL_PAD) / p["standard_plate_length_m"]
+    approach_modulus = plate_pad_for_fastener(PLAIN_FASTENER, RAIL_PAD, p["standard_plate_length_m"])
     plates = []
     for n in numbers:
         on = [r["name"] for r in rails if (r["name"], n) in seat_y]

@@ -25,9 +25,16 @@ def _standard_sections():
             float(cn18.calibration["standard_plate_length_m"]))
 
 
+def plate_pad_stiffness_for_fastener(fastener: float = PLAIN_FASTENER, rail_pad: float = RAIL_PAD) -> float:
+    """Plate pad stiffness (N/m per plate) that, in series with `rail_pad` (N/m), gives `fastener` (N/m).
+
+    With the defaults: the ordinary-track plate pad (50 kN/mm fastener with the 200 kN/mm rail pad)."""
+    return 1.0 / (1.0 / fastener - 1.0 / rail_pad)
+
+
 def plate_pad_for_fastener(fastener: float, rail_pad: float, plate_length: float) -> float:
     """Plate pad modulus (N/m per m) that, in series with `rail_pad` (N/m), gives `fastener` (N/m)."""
-    return 1.0 / (1.0 / fastener - 1.0 / rail_pad) / plate_length
+    return plate_pad_stiffness_for_fastener(fastener, rail_pad) / plate_length
 
 
 def plain_track(n_sleepers: int = 100, pitch: float = 0.6, rail: "str | RailSection" = "CN60",

@@ -17,7 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from padopt.design.model import Assignment, Design, PadClass, design_plates, plate_moduli, save_design
-from padopt.layout.plain import PLAIN_FASTENER, RAIL_PAD
+from padopt.layout.plain import plate_pad_stiffness_for_fastener
 from padopt.optimise.methods import METHODS, MethodResult, penalised, solve_global
 from padopt.optimise.problem import SCALE, Problem, Settings
 from padopt.optimise.segment import allocate_with_default, segment_with_default, snap_to_grid
@@ -29,7 +29,7 @@ REGULARISATION = 0.01  # weight of the pull towards the ordinary pad in the cont
 def default_moduli(layout) -> np.ndarray:
     """Pads of plates in no class: the ordinary-track fastener (50 kN/mm with the 200 kN/mm rail pad),
     per plate, as the reference's Table 2 does for its unnamed plates (N/m per m)."""
-    per_plate = 1.0 / (1.0 / PLAIN_FASTENER - 1.0 / RAIL_PAD)
+    per_plate = plate_pad_stiffness_for_fastener()
     return np.array([per_plate / p.length for p in layout.plates])
 
 
@@ -403,7 +403,7 @@ def to_design(runs, x, name: str, settings: Settings) -> Design:
         cid = f"C{r + 1}"
         classes.append(PadClass(cid, float(v) * SCALE))
         assignments.append(Assignment(cid, a, b, (kind,)))
-    per_plate = 1.0 / (1.0 / PLAIN_FASTENER - 1.0 / RAIL_PAD)
+    per_plate = plate_pad_stiffness_for_fastener()
     return Design(name=name, classes=tuple(classes), assignments=tuple(assignments), default_plate_pad=per_plate,
                   description=f"optimised: {settings.objective}, band {settings.band}, ratio {settings.ratio_max}, "
                               f"at most {settings.max_classes} classes, min run {settings.min_run}",
