@@ -21,6 +21,10 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse.linalg as spla
 
+import padopt
+from padopt.fe.evaluator import Evaluator
+from padopt.fe.full import FullModel
+
 
 def median_ms(f, n):
     ts = []
@@ -45,9 +49,6 @@ def machine() -> dict:
 
 
 def bench(quick: bool, full_model: bool) -> dict:
-    import padopt
-    from padopt.fe.evaluator import Evaluator
-
     reps = 5 if quick else 30
     out = {"machine": machine()}
     t = time.perf_counter()
@@ -66,7 +67,7 @@ def bench(quick: bool, full_model: bool) -> dict:
     out["evaluate_with_gradient_ms"] = median_ms(lambda: ev.evaluate_with_gradient(k), max(3, reps // 3))
     out["n_plates"] = int(m.n_plates)
     # naive baseline: assemble once, spsolve one load at a time
-    K, info = m.assemble_sparse(k)
+    K, _ = m.assemble_sparse(k)
     K = K.tocsc()
     out["n_dof_uncondensed"] = int(K.shape[0])
     dof_of = {(int(r), round(float(x), 9)): int(d) for r, x, d in zip(m.outputs.rail, m.outputs.x, m.outputs.dof)}
@@ -83,8 +84,6 @@ def bench(quick: bool, full_model: bool) -> dict:
     out["naive_all_loads_ms"] = out["naive_per_load_ms"] * len(loads)
     out["ratio_naive_to_reduced"] = out["naive_all_loads_ms"] / out["evaluate_ms"]
     if full_model:
-        from padopt.fe.full import FullModel
-
         names = m.outputs.rail_names
         pts = [(names[r], x) for r, x in sample]
         t = time.perf_counter()

@@ -13,27 +13,25 @@ import platform
 import statistics
 import time
 
-import numpy as np
-
-from padopt.api import evaluator
-from padopt.design.model import design_plates
-from padopt.optimise import run
-from padopt.optimise.methods import METHODS
-from padopt.optimise.problem import SCALE, Problem, Settings
+from padopt.fe.evaluator import Evaluator
+from padopt.layout.load import load_layout
+from padopt.optimise import search
+from padopt.optimise.problem import Settings
+from padopt.optimise.run import continuous_stage, design_classes
 
 
-def discrete(ev, settings, plates, x_continuous, method, merges: bool):
+def discrete(ev, settings, x_continuous, method, merges: bool):
     """(wall s, max deviation) of the discrete step with or without the merge move."""
-    original = run.merged_runs
+    original = search.merged_runs
     if not merges:
-        run.merged_runs = lambda *args: None
+        search.merged_runs = lambda *args: None
     try:
         t0 = time.perf_counter()
-        runs, x, problem, _, _ = run.design_classes(ev, settings, ev.layout, plates, x_continuous, method)
+        d = design_classes(ev, settings, x_continuous, method)
         wall = time.perf_counter() - t0
     finally:
-        run.merged_runs = original
-    return wall, problem.objective_value(problem.evaluate(x).K)
+        search.merged_runs = original
+    return wall, d.problem.objective_value(d.problem.evaluate(d.values).K)
 
 
 def main(argv=None) -> None:
@@ -42,22 +40,17 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=1)
     a = ap.parse_args(argv)
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
-    ev = evaluator("cn18")
+    ev = Evaluator(load_layout("cn18"))
     settings = Settings()
-    plates = design_plates(ev.layout)
-    cont = Problem(ev, settings)
-    cont.reg_weight = run.REGULARISATION
-    cont.x_ref = np.clip(run.default_moduli(ev.layout)[plates] / SCALE, settings.grid_lo, settings.grid_hi)
-    x0 = np.clip(ev.k0[plates] / SCALE, settings.grid_lo, settings.grid_hi)
     print("| method | discrete stage without merges (s) | with merges (s) | ratio | max dev. without (%) | with (%) |")
     print("|---|---|---|---|---|---|")
     for method in a.methods:
-        x_continuous = METHODS[method](cont, x0).x
+        x_continuous = continuous_stage(ev, settings, method).result.x
         times = {False: [], True: []}
         dev = {}
         for _ in range(a.repeats):
             for merges in (False, True):
-                wall, dev[merges] = discrete(ev, settings, plates, x_continuous, method, merges)
+                wall, dev[merges] = discrete(ev, settings, x_continuous, method, merges)
                 times[merges].append(wall)
         t_off, t_on = statistics.median(times[False]), statistics.median(times[True])
         print(f"| {method} | {t_off:.1f} | {t_on:.1f} | {t_on / t_off:.2f} | {100 * dev[False]:.2f} | "

@@ -12,8 +12,10 @@ What is recorded (the numbers of docs/validation.md sections 1 and 4-6 come from
   times dropped);
 - `padopt confirm original table2 <the convex design>` (summary.json, wall times dropped).
 
-`check` compares every number with a relative tolerance of 1e-6 (the printed digits are 3-4 significant) and
-every string and integer exactly, and prints each difference; it exits 1 if any differ.
+`check` compares every number with a relative tolerance of 1e-6 (the printed digits are 3-4 significant; car-body
+accelerations also within 1e-7 m/s^2 absolute, their round-off level) and every string and integer exactly, and
+prints each difference; it exits 1 if any differ. `--ignore key track_dynamics` leaves out the confirm resume keys
+and data-file paths, which name the tree they were run in.
 `--quick` skips optimise and confirm (the slow parts) for a fast local check.
 """
 from __future__ import annotations
@@ -29,7 +31,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-TIMING_KEYS = {"wall_s", "time_s", "stage_times_s", "timings_s", "elapsed_s", "breakdown_s"}
+TIMING_KEYS = {"wall_s", "wall_s_by_stage", "timing_s", "time_s", "stage_times_s", "timings_s", "elapsed_s", "breakdown_s"}
 
 
 def padopt(*args: str, cwd: Path) -> str:
@@ -88,6 +90,10 @@ def record(out: Path, quick: bool) -> None:
     print(f"wrote {out}")
 
 
+ABS_TOL = {"acc": 1e-7}  # key substring -> absolute tolerance: car-body accelerations (m/s^2) are a0 (q_new - q_old)
+# with a0 = 4/dt^2 = 4e8 1/s^2, so one rounding step of a displacement moves them by ~1e-8 m/s^2
+
+
 def differences(a, b, path="", rtol=1e-6):
     if isinstance(a, dict) and isinstance(b, dict):
         for k in sorted(set(a) | set(b)):
@@ -102,7 +108,8 @@ def differences(a, b, path="", rtol=1e-6):
             for i, (x, y) in enumerate(zip(a, b)):
                 yield from differences(x, y, f"{path}[{i}]", rtol)
     elif isinstance(a, float) and isinstance(b, (int, float)) and not isinstance(b, bool):
-        if not (math.isclose(a, b, rel_tol=rtol, abs_tol=1e-12) or (math.isnan(a) and math.isnan(b))):
+        atol = max([t for k, t in ABS_TOL.items() if k in path.rsplit("/", 1)[-1]], default=1e-12)
+        if not (math.isclose(a, b, rel_tol=rtol, abs_tol=atol) or (math.isnan(a) and math.isnan(b))):
             yield f"{path}: {a!r} -> {b!r}"
     elif a != b:
         yield f"{path}: {a!r} -> {b!r}"

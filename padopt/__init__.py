@@ -2,7 +2,7 @@
 
 SI units inside (N, m, kg, s); kN/mm and (kN/mm)/m only at file, CLI and plot edges.
 """
-__version__ = "0.1.0"
+from padopt._version import __version__  # noqa: E402, F401
 
 from padopt.api import evaluate, evaluator  # noqa: E402
 from padopt.design.model import Design, load_design, plate_moduli, save_design  # noqa: E402

@@ -1,54 +1,8 @@
-"""The functions engineers script against: evaluate a layout under a design, at either fidelity."""
-from __future__ import annotations
+"""The functions engineers script against: evaluate a layout under a design, at either fidelity.
 
-from functools import lru_cache
-from pathlib import Path
+A facade over the layers below (the implementations live in padopt.design.evaluate): nothing inside padopt
+imports it; scripts, studies and tests may.
+"""
+from padopt.design.evaluate import FIDELITIES, evaluate, evaluator
 
-import numpy as np
-
-from padopt.design.model import plate_moduli
-from padopt.errors import InputError
-from padopt.fe.evaluator import Evaluator
-from padopt.fe.profile import Profile, build_profile
-from padopt.layout.load import load_layout
-from padopt.layout.model import Layout
-
-FIDELITIES = ("reduced", "full")
-
-
-@lru_cache(maxsize=8)
-def _evaluator_for_file(path: str, mtime: float) -> Evaluator:
-    return Evaluator(load_layout(path))
-
-
-def evaluator(layout: "str | Path | Layout") -> Evaluator:
-    """An Evaluator for a built-in name, a file or a Layout (cached per file)."""
-    if isinstance(layout, Layout):
-        return Evaluator(layout)
-    from padopt.layout.load import resolve
-
-    path = resolve(layout)
-    return _evaluator_for_file(str(path), path.stat().st_mtime)
-
-
-def evaluate(layout: "str | Path | Layout", design=None, fidelity: str = "reduced") -> Profile:
-    """Stiffness along every route's stock and inner rail.
-
-    layout: built-in name ("cn18", "plain"), file, or Layout; design: None (the layout's own pads: the
-    original design), a built-in name ("original", "table2"), a file, a Design, or a vector of plate pad
-    moduli (N/m per m); fidelity: "reduced" or "full" (the fine 3-D yardstick; slow)."""
-    if fidelity not in FIDELITIES:
-        raise InputError(f"unknown fidelity '{fidelity}' (one of {', '.join(FIDELITIES)})", entry="fidelity")
-    ev = evaluator(layout)
-    lay = ev.layout
-    k = np.asarray(design, float) if isinstance(design, (np.ndarray, list, tuple)) else plate_moduli(design, lay)
-    if fidelity == "reduced":
-        return ev.profile(k)
-    from padopt.fe.full import full_compliance
-
-    o = ev.model.outputs
-    points = [(o.rail_names[r], float(x)) for r, x in zip(o.rail[ev.point_output], o.x[ev.point_output])]
-    c_points = full_compliance(lay, k, points)
-    stiffness = np.full(len(o.x), np.nan)
-    stiffness[ev.point_output] = 1.0 / np.asarray(c_points)
-    return build_profile(lay, stiffness, o.rail, o.x, o.rail_names, fidelity="full", selection=ev.selection)
+__all__ = ["FIDELITIES", "evaluate", "evaluator"]

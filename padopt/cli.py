@@ -43,11 +43,10 @@ def cmd_layout_export(args) -> int:
 
 
 def cmd_layout_check(args) -> int:
+    from padopt.fe.reduced import ReducedModel
     from padopt.layout.load import load_layout
 
     lay = load_layout(args.file)
-    from padopt.fe.reduced import ReducedModel
-
     ReducedModel(lay)  # every rail supported, every sleeper chain restrained
     print(f"{args.file}: ok ({len(lay.sleepers)} sleepers, {len(lay.rails)} rails, {len(lay.plates)} plates, "
           f"{len(lay.spacer_blocks)} spacer blocks)")
@@ -77,15 +76,15 @@ def cmd_layout_plot(args) -> int:
 
 # ---- stiffness --------------------------------------------------------------------------------------
 def cmd_stiffness(args) -> int:
-    import padopt
+    from padopt.design.evaluate import evaluate, evaluator
+    from padopt.io.figures import plot_profiles
+    from padopt.io.profile_csv import write_profile_csv
 
-    prof = padopt.evaluate(args.layout, args.design, fidelity=args.fidelity)
+    prof = evaluate(args.layout, args.design, fidelity=args.fidelity)
     if args.out:
-        prof.to_csv(_writable(args.out))
+        write_profile_csv(prof, _writable(args.out))
     if args.plot:
-        from padopt.io.figures import plot_profiles
-
-        lay = padopt.evaluator(args.layout).layout
+        lay = evaluator(args.layout).layout
         plot_profiles({args.design or "layout pads": prof}, _writable(args.plot), lay.panel_ranges_m())
     if args.json:
         _print_json(prof.summary())
@@ -100,10 +99,11 @@ def cmd_stiffness(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from padopt.layout.calibrate import calibrate, read_targets, write_calibrated
+    from padopt.calibrate.fit import calibrate
+    from padopt.calibrate.parameters import PARAMETERS
+    from padopt.calibrate.targets import read_targets
+    from padopt.layout.export import write_layout
     from padopt.layout.load import BUILT_IN, load_layout, resolve
-
-    from padopt.layout.calibrate import PARAMETERS
 
     names = tuple(args.parameters or PARAMETERS)
     unknown = [n for n in names if n not in PARAMETERS]
@@ -118,7 +118,7 @@ def cmd_calibrate(args) -> int:
     names = ", ".join(f"{k} = {v:.4g}" for k, v in result.parameters.items())
     provenance = (f"calibrated by `padopt calibrate` against {Path(args.target).name}: {names}; "
                   f"rms {result.rms_before_pct:.2f} % -> {result.rms_after_pct:.2f} % over the fitted targets")
-    write_calibrated(result, src, _writable(out), provenance)
+    write_layout(result.layout, _writable(out), header=f"padopt layout '{lay.name}'\n{provenance}")
     print(f"{'route':10s} {'rail':6s} {'x (m)':>8s} {'target (kN/mm)':>15s} {'padopt (kN/mm)':>15s} {'diff (%)':>9s}")
     for t, m, r in zip(result.targets, result.model_kN_per_mm, result.residuals_pct):
         mark = "" if t.weight > 0 else "  (not fitted)"
@@ -156,20 +156,20 @@ def _metrics_table(metrics: dict[str, dict]) -> str:
 
 
 def cmd_compare(args) -> int:
-    import padopt
+    from padopt.design.evaluate import evaluator
     from padopt.design.metrics import design_metrics
+    from padopt.design.model import load_design, plate_moduli
+    from padopt.io.figures import plot_profiles
 
-    ev = padopt.evaluator(args.layout)
+    ev = evaluator(args.layout)
     metrics = {}
     profiles = {}
     for d in args.designs:
-        design = padopt.load_design(d)
+        design = load_design(d)
         name = design.name if design.name not in metrics else f"{design.name} ({d})"
         metrics[name] = design_metrics(ev.layout, design, evaluator=ev)
-        profiles[name] = ev.profile(padopt.plate_moduli(design, ev.layout))
+        profiles[name] = ev.profile(plate_moduli(design, ev.layout))
     if args.plot:
-        from padopt.io.figures import plot_profiles
-
         plot_profiles(profiles, _writable(args.plot), ev.layout.panel_ranges_m())
     if args.json:
         _print_json(metrics)
@@ -179,17 +179,17 @@ def cmd_compare(args) -> int:
 
 
 def cmd_export(args) -> int:
-    import padopt
     from padopt.io.pad_table import export_pad_table, plates_path
+    from padopt.layout.load import load_layout
 
-    lay = padopt.load_layout(args.layout)
+    lay = load_layout(args.layout)
     out = export_pad_table(args.design, lay, args.format, _writable(args.out))
     print(f"wrote {out}" + (f" and {plates_path(out)}" if args.format == "csv" else ""))
     return 0
 
 
 def cmd_reproduce(args) -> int:
-    from padopt.design.reproduce import reproduce_table2
+    from padopt.workflows.reproduce import reproduce_table2
 
     out = _out_dir(args.out)
     summary = reproduce_table2(args.layout, out)
@@ -199,14 +199,19 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_optimise(args) -> int:
+    from padopt.io.progress import ProgressLine
     from padopt.optimise.problem import Settings
-    from padopt.optimise.run import optimise
+    from padopt.workflows.optimise import optimise_to_folder
 
     settings = Settings(band=args.band, ratio_max=args.ratio_max, max_classes=args.max_classes,
                         grid_step=args.grid, min_run=args.min_run, objective=args.objective)
     out = _out_dir(args.out)
-    summary, design = optimise(args.layout, args.method, settings, out_dir=out, full_check=not args.no_full_check,
-                               global_search=args.global_search, progress=not args.quiet, relax=not args.no_relax)
+    progress = None if args.quiet else ProgressLine()
+    study = optimise_to_folder(args.layout, args.method, settings, out, full_check=not args.no_full_check,
+                               global_search=args.global_search, progress=progress, relax=not args.no_relax)
+    if progress is not None:
+        progress.end()
+    summary = study.summary
     state = "feasible" if summary["feasible"] else "INFEASIBLE (best compromise; see summary.json)"
     print(f"{args.method}: {settings.objective} = {summary['objective_value']:.4f}, {state}, "
           f"{len(summary['classes'])} classes, {summary['wall_s']:.1f} s")
@@ -229,7 +234,7 @@ def cmd_optimise(args) -> int:
 
 
 def cmd_confirm(args) -> int:
-    from padopt.dynamics.confirm import confirm
+    from padopt.workflows.confirm import confirm
 
     out = _out_dir(args.out) if args.out else None
     summary = confirm(args.designs, layout=args.layout, speed_kmh=args.speed, route=args.route, out_dir=out,

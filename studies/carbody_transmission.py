@@ -20,8 +20,8 @@ import argparse
 import numpy as np
 
 from padopt.dynamics.cases import UNIFORM, Case, case_track
+from padopt.dynamics.coupled import simulate
 from padopt.dynamics.integrator import blas_threads
-from padopt.dynamics.simulate import simulate
 from padopt.dynamics.vehicle import dof_index, load_vehicle
 
 REFERENCE_CARBODY_ACC = {"switch": 0.05, "crossing": 0.23}  # m/s^2, xu2016-model.md section 6 (uniform case)

@@ -11,8 +11,11 @@ import argparse
 import json
 from pathlib import Path
 
+from padopt.design.metrics import design_metrics
+from padopt.io.progress import ProgressLine
+from padopt.layout.load import load_layout
 from padopt.optimise.problem import Settings
-from padopt.optimise.run import optimise
+from padopt.workflows.optimise import optimise_to_folder
 
 
 def main():
@@ -27,11 +30,10 @@ def main():
     for method in a.methods:
         d = out / method
         if not (d / "summary.json").exists():
-            optimise(a.layout, method, Settings(), out_dir=d, progress=True)
+            progress = ProgressLine()
+            optimise_to_folder(a.layout, method, Settings(), d, progress=progress)
+            progress.end()
         rows[method] = json.loads((d / "summary.json").read_text())
-    from padopt.design.metrics import design_metrics
-    from padopt.layout.load import load_layout
-
     t2 = design_metrics(load_layout(a.layout), "table2")
     keys = [("max deviation from plain (%)", lambda s: s["max_deviation_from_plain_pct"]),
             ("RMS deviation from plain (%)", lambda s: s["rms_deviation_from_plain_pct"]),

@@ -13,8 +13,8 @@ from dataclasses import replace
 
 import numpy as np
 
+from padopt.calibrate.parameters import apply_parameters
 from padopt.fe.evaluator import Evaluator
-from padopt.layout.calibrate import apply_parameters
 from padopt.layout.load import load_layout
 
 PEAKS = ((54.0, 1.0), (63.0, 1.0), (67.0, 1.0))  # (x, +- window) in m, as the Figure 4 targets

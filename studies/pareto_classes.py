@@ -3,9 +3,9 @@
     python studies/pareto_classes.py [--out runs/pareto] [--method convex] [--max 10]
 
 The continuous optimum is computed once; for each N the exact segmentation, class values and grid follow
-(the same steps as `padopt optimise`: `design_classes`). For N >= 2 a second start is tried as well: the
+(the same stages as `padopt optimise`: `continuous_stage`, `design_classes`). For N >= 2 a second start is tried as well: the
 design found for N - 1 with one more class placed by the local search's relocation step (`search_runs` with
-free_runs=1), and the better of the two is kept by the optimiser's merit (`penalised`: the objective plus
+free_runs=1), and the better of the two is kept by the optimiser's merit (`Problem.penalised`: the objective plus
 ten times the worst constraint violation), so that a class more never makes the design worse by that merit.
 The "best with at most N" column follows the same merit. Results are appended to OUT/pareto.jsonl as each N finishes and a
 finished N is skipped on a rerun (resume). OUT/pareto.png plots max deviation and variation ratio.
@@ -17,22 +17,22 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
 import numpy as np
+
+from padopt.fe.evaluator import Evaluator
+from padopt.layout.load import load_layout
+from padopt.optimise.classes import Run, class_problem
+from padopt.optimise.methods import METHODS
+from padopt.optimise.problem import Settings, feasible
+from padopt.optimise.run import continuous_stage, design_classes
+from padopt.optimise.search import search_runs
 
 
 def main():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from padopt.api import evaluator
-    from padopt.design.model import design_plates
-    from padopt.optimise.methods import METHODS
-    from padopt.optimise.problem import SCALE, Problem, Settings
-    from padopt.optimise.methods import penalised
-    from padopt.optimise.run import REGULARISATION, class_problem, default_moduli, design_classes, search_runs
-
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default="runs/pareto")
     ap.add_argument("--method", default="convex", choices=list(METHODS))
@@ -44,48 +44,24 @@ def main():
     log = out / "pareto.jsonl"
     done = {json.loads(line)["max_classes"]: json.loads(line) for line in log.read_text().splitlines()} \
         if log.exists() else {}
-    ev = evaluator(a.layout)
+    ev = Evaluator(load_layout(a.layout))
     lay = ev.layout
-    plates = design_plates(lay)
     base = Settings()
     cont_file = out / "continuous.npy"
     if cont_file.exists():
         x_cont = np.load(cont_file)
     else:
-        cont = Problem(ev, base)
-        cont.reg_weight = REGULARISATION
-        cont.x_ref = np.clip(default_moduli(lay)[plates] / SCALE, base.grid_lo, base.grid_hi)
-        x0 = np.clip(ev.k0[plates] / SCALE, base.grid_lo, base.grid_hi)
-        x_cont = METHODS[a.method](cont, x0).x
+        x_cont = continuous_stage(ev, base, a.method).result.x
         np.save(cont_file, x_cont)
     for n in range(1, a.max + 1):
         if n in done:
             continue
-        s = replace(base, max_classes=n)
-        runs, x, pb, _, _ = design_classes(ev, s, lay, plates, x_cont, a.method)
-        start = "segmentation"
-        if n - 1 in done:  # warm start: the N - 1 design plus one class placed where it helps most
-            prev = done[n - 1]
-            prev_runs = [(k, a_, b, v, None) for (k, a_, b), v in zip(prev["runs"], prev["values_kN_per_mm_per_m"])]
-            runs_w, x_w = search_runs(ev, s, lay, plates, prev_runs, np.array(prev["values_kN_per_mm_per_m"]),
-                                      x_continuous=x_cont, free_runs=1)
-            pb_w = class_problem(ev, s, lay, plates, runs_w)
-            if penalised(pb_w, x_w) < penalised(pb, x) - 1e-12:
-                runs, x, pb, start = runs_w, x_w, pb_w, f"warm from N = {n - 1}"
-        K = pb.evaluate(x).K
-        m = pb.margins(K)
-        row = {"max_classes": n, "classes": len(runs), "max_deviation_pct": float(np.abs(pb.deviation(K)).max() * 100),
-               "max_variation_ratio": float(max(pb.variation(K).values())),
-               "max_inner_to_stock": m["inner_to_stock"]["worst"],
-               "feasible": all(v["margin"] >= -1e-9 for v in m.values()),
-               "values_kN_per_mm_per_m": [float(v) for v in x],
-               "runs": [(k, a_, b) for k, a_, b, _, _ in runs], "start": start,
-               "penalised": penalised(pb, x)}
+        row = best_with(ev, replace(base, max_classes=n), x_cont, a.method, done.get(n - 1))
         with log.open("a") as f:
             f.write(json.dumps(row) + "\n")
         done[n] = row
         print(f"N = {n}: max deviation {row['max_deviation_pct']:.2f} %, variation {row['max_variation_ratio']:.3f}, "
-              f"{'feasible' if row['feasible'] else 'infeasible'} ({start})", flush=True)
+              f"{'feasible' if row['feasible'] else 'infeasible'} ({row['start']})", flush=True)
     ns = sorted(done)
     # a design with fewer classes is admissible for more classes: the front is the best with at most N, by the
     # optimiser's own merit (feasible first, then the penalised objective), reported by its max deviation
@@ -97,6 +73,35 @@ def main():
                                    "| start |\n|---|---|---|---|---|---|---|\n" + "".join(
         f"| {n} | {done[n]['classes']} | {done[n]['max_deviation_pct']:.2f} | {done[n]['max_variation_ratio']:.3f} | "
         f"{done[n]['feasible']} | {f:.2f} | {done[n].get('start', 'segmentation')} |\n" for n, f in zip(ns, front)))
+    plot(out / "pareto.png", done, front, base, f"{lay.name}: best design against the number of pad classes ({a.method})")
+
+def best_with(ev, s: Settings, x_cont, method: str, prev: dict | None) -> dict:
+    """The pareto.jsonl row for at most s.max_classes classes: the segmentation's design, or the warm start
+    from the previous row's design with one free class if that is better by the optimiser's merit."""
+    d = design_classes(ev, s, x_cont, method)
+    runs, x, pb = d.runs, d.values, d.problem
+    start = "segmentation"
+    if prev is not None:  # warm start: the N - 1 design plus one class placed where it helps most
+        prev_runs = [Run(k, a_, b, v, ()) for (k, a_, b), v in zip(prev["runs"], prev["values_kN_per_mm_per_m"])]
+        warm = search_runs(ev, s, prev_runs, np.array(prev["values_kN_per_mm_per_m"]), x_continuous=x_cont,
+                           free_runs=1)
+        pb_w = class_problem(ev, s, warm.runs)
+        if pb_w.penalised(warm.values) < pb.penalised(x) - 1e-12:
+            runs, x, pb, start = warm.runs, warm.values, pb_w, f"warm from N = {prev['max_classes']}"
+    K = pb.evaluate(x).K
+    m = pb.margins(K)
+    return {"max_classes": s.max_classes, "classes": len(runs),
+            "max_deviation_pct": float(np.abs(pb.deviation(K)).max() * 100),
+            "max_variation_ratio": float(max(pb.variation(K).values())),
+            "max_inner_to_stock": m["inner_to_stock"]["worst"], "feasible": feasible(m),
+            "values_kN_per_mm_per_m": [float(v) for v in x],
+            "runs": [(r.kind, r.first_sleeper, r.last_sleeper) for r in runs], "start": start,
+            "penalised": pb.penalised(x)}
+
+
+def plot(path: Path, done: dict, front: list, base: Settings, title: str) -> None:
+    """Max deviation (per N and the best with at most N) and max variation ratio against N."""
+    ns = sorted(done)
     fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     ax[0].plot(ns, [done[n]["max_deviation_pct"] for n in ns], "o-", label="segmentation with N classes")
     ax[0].step(ns, front, where="post", color="k", lw=1.0, label="best with at most N")
@@ -110,9 +115,10 @@ def main():
     ax[1].set_xlabel("number of pad classes N")
     ax[1].legend()
     ax[1].grid(alpha=0.3)
-    fig.suptitle(f"{lay.name}: best design against the number of pad classes ({a.method})")
+    fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(out / "pareto.png", dpi=110)
+    fig.savefig(path, dpi=110)
+
 
 
 if __name__ == "__main__":

@@ -20,9 +20,16 @@ from __future__ import annotations
 import argparse
 import re
 import tempfile
+import tomllib
 from pathlib import Path
 
 from joblib import Parallel, delayed
+
+from padopt.dynamics.cases import UNIFORM, Case, case_track
+from padopt.dynamics.contact import read_rail_geometry_file
+from padopt.dynamics.coupled import simulate
+from padopt.dynamics.integrator import blas_threads
+from padopt.dynamics.vehicle import vehicle_file
 
 REFERENCE = {"switch": (84.0, 6.77, 0.05), "crossing": (132.0, 56.0, 0.23)}  # kN, m, m/s^2
 SHIFT_FACTORS = (0.8, 0.9, 1.0, 1.1)
@@ -46,8 +53,6 @@ def geometry_variant(text: str, shift_factor: float | None = None, contact_y_mm:
 
 def heavier_car_text(text: str, axle_load_t: float) -> str:
     """The vehicle TOML text with the car-body mass raised so that every axle carries axle_load_t (t)."""
-    import tomllib
-
     v = tomllib.loads(text)
     unsprung_and_bogies = 2 * v["bogie_frame_mass_kg"] + 4 * v["wheelset_mass_kg"]
     carbody = 4 * axle_load_t * 1000.0 - unsprung_and_bogies
@@ -58,10 +63,6 @@ def heavier_car_text(text: str, axle_load_t: float) -> str:
 
 
 def run_variant(label: str, geometry_path: str, vehicle_path: str = "crh2") -> tuple[str, dict]:
-    from padopt.dynamics.cases import UNIFORM, Case, case_track
-    from padopt.dynamics.integrator import blas_threads
-    from padopt.dynamics.simulate import simulate
-
     with blas_threads(1):
         track = case_track(Case(UNIFORM))
         result = simulate(track, geometry=geometry_path, vehicle=vehicle_path)
@@ -72,14 +73,10 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-jobs", type=int, default=2)
     a = ap.parse_args(argv)
-    from padopt.dynamics.contact import read_rail_geometry_file
-
     source, raw = read_rail_geometry_file("cn18_rail_geometry")
     base = raw.decode()
     variants = [(f"shift factor {f:g}", geometry_variant(base, shift_factor=f)) for f in SHIFT_FACTORS]
     variants += [(f"y_ref {y:g} mm", geometry_variant(base, contact_y_mm=y)) for y in CONTACT_Y_MM if y != 6.0]
-    from padopt.dynamics.vehicle import vehicle_file
-
     with tempfile.TemporaryDirectory() as tmp:
         jobs = []
         for i, (label, text) in enumerate(variants):

@@ -1,18 +1,20 @@
-"""Calibration of a layout's named assumptions (padopt.layout.calibrate). Stiffness in N/m, x in m."""
+"""Calibration of a layout's named assumptions (padopt.calibrate). Stiffness in N/m, x in m."""
+import subprocess
+import sys
+from dataclasses import replace
+from importlib import resources
+
 import numpy as np
 import pytest
 
 import padopt
+from padopt.calibrate.fit import calibrate, model_at
+from padopt.calibrate.parameters import HEEL_GROUP, apply_parameters, current_parameters
+from padopt.calibrate.targets import Target, read_targets
 from padopt.errors import InputError
 from padopt.fe.evaluator import Evaluator
-from padopt.layout.calibrate import (
-    HEEL_GROUP,
-    Target,
-    _model_at,
-    apply_parameters,
-    calibrate,
-    read_targets,
-)
+from padopt.layout.export import layout_to_toml
+from padopt.layout.load import load_layout
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +43,7 @@ def test_peak_target_compares_the_model_maximum_within_the_window(cn18, tmp_path
                  "main,inner,63.0,199.46,1,1.0,peak\nmain,inner,63.0,199.46,1,,value at x\n")
     peak, at_x = read_targets(f)
     assert peak.peak_within == 1.0 and at_x.peak_within == 0.0
-    model = _model_at(cn18, None, [peak, at_x])
+    model = model_at(cn18, None, [peak, at_x])
     rp = padopt.evaluate(cn18).routes["main"]["inner"]
     near = np.abs(rp.x - 63.0) <= 1.0
     assert model[0] == pytest.approx(rp.stiffness[near].max(), rel=1e-12)
@@ -55,9 +57,14 @@ def test_negative_peak_window_is_rejected_naming_the_line(tmp_path):
         read_targets(f)
 
 
-def test_shipped_figure4_targets_fit_all_three_crossing_peaks_per_route():
-    from importlib import resources
+def test_a_target_position_that_is_not_finite_is_rejected_naming_the_line(tmp_path):
+    f = tmp_path / "t.csv"
+    f.write_text("route,rail,x_m,stiffness_kN_per_mm\nmain,inner,63.0,199.0\nmain,inner,nan,199.0\n")
+    with pytest.raises(InputError, match="line 3"):
+        read_targets(f)
 
+
+def test_shipped_figure4_targets_fit_all_three_crossing_peaks_per_route():
     path = resources.files("padopt").joinpath("data", "targets", "xu2016_figure4.csv")
     peaks = [t for t in read_targets(str(path)) if t.peak_within > 0]
     assert len(peaks) == 6 and all(t.weight > 0 for t in peaks)
@@ -100,12 +107,6 @@ def test_stiffer_heel_blocks_raise_the_heel_and_lower_nothing(cn18):
 def test_calibrate_cli_fits_only_the_named_parameter_and_writes_it_back(plain, tmp_path):
     """`padopt calibrate FILE --parameters sleeper_height_m`: the written layout carries the recovered 0.24 m
     sleeper depth (to 0.5 %) and the other calibration values unchanged."""
-    import subprocess
-    import sys
-
-    from padopt.layout.export import layout_to_toml
-    from padopt.layout.load import load_layout
-
     start = apply_parameters(plain, {"sleeper_height_m": 0.20})
     src = tmp_path / "track.toml"
     src.write_text(layout_to_toml(start))
@@ -119,15 +120,14 @@ def test_calibrate_cli_fits_only_the_named_parameter_and_writes_it_back(plain, t
     run = subprocess.run([sys.executable, "-m", "padopt.cli", "calibrate", str(src), "--target", str(target),
                           "--parameters", "sleeper_height_m", "-o", str(out)], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
-    fitted = load_layout(out).calibration
-    assert fitted["sleeper_height_m"] == pytest.approx(0.24, rel=5e-3)
-    assert fitted["plate_thickness_m"] == start.calibration["plate_thickness_m"]
+    fitted = load_layout(out)
+    assert fitted.calibration["sleeper_height_m"] == pytest.approx(0.24, rel=5e-3)
+    assert fitted.calibration["plate_thickness_m"] == start.calibration["plate_thickness_m"]
+    # the file holds the fitted layout itself: its sleepers carry the fitted depth exactly
+    assert fitted.sleeper_sections["concrete"].height == fitted.calibration["sleeper_height_m"]
 
 
 def test_calibrate_cli_rejects_an_unknown_parameter_with_exit_2(tmp_path):
-    import subprocess
-    import sys
-
     run = subprocess.run([sys.executable, "-m", "padopt.cli", "calibrate", "plain", "--target", "x.csv",
                           "--parameters", "rail_colour"], capture_output=True, text=True)
     assert run.returncode == 2
@@ -137,10 +137,6 @@ def test_calibrate_cli_rejects_an_unknown_parameter_with_exit_2(tmp_path):
 def test_fitting_one_parameter_leaves_the_layouts_own_slide_and_heel_values(cn18):
     """A layout whose slide contacts and heel blocks carry their own values (no [calibration] entry for
     them) keeps those values when only the sleeper depth is changed, and reports them as its current ones."""
-    from dataclasses import replace
-
-    from padopt.layout.calibrate import current_parameters
-
     own = apply_parameters(cn18, {"slide_contact_stiffness_kN_per_mm": 1234.0, "heel_block_stiffness_kN_per_mm": 77.0})
     cal = {k: v for k, v in own.calibration.items() if k not in ("slide_contact_stiffness_kN_per_mm",
                                                                   "heel_block_stiffness_kN_per_mm")}

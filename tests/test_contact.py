@@ -11,6 +11,7 @@ from padopt.dynamics.contact import (
     InputError,
     effective_modulus,
     empirical_hertz_constant_cn,
+    hertz_approach,
     hertz_constant,
     hertz_ellipse,
     hertz_force,
@@ -126,6 +127,13 @@ def test_force_compression_only_and_vectorised():
     np.testing.assert_array_equal(P2, P)
     np.testing.assert_array_equal(k2, k)
     assert np.all(np.diff(hertz_force(np.linspace(-1e-4, 2e-4, 50), C)) >= 0.0)
+
+
+def test_hertz_approach_is_the_inverse_of_the_force():
+    # delta = (P / C_H)^(2/3) gives back P = C_H delta^1.5 (round-off, 1e-14), from 1 N to 200 kN.
+    C = 9.069e10
+    for P in (1.0, 61.66e3, 2e5):
+        assert hertz_force(hertz_approach(P, C), C) == pytest.approx(P, rel=1e-14)
 
 
 # ---------------------------------------------------------------------- load sharing

@@ -51,7 +51,7 @@ def test_an_unknown_plate_kind_is_rejected():
 def test_a_non_positive_stiffness_is_rejected():
     d = base()
     d["classes"][0]["pad_modulus_kN_per_mm_per_m"] = 0
-    with pytest.raises(InputError, match=r"classes\[0\]\.pad_modulus_kN_per_mm_per_m: must be > 0"):
+    with pytest.raises(InputError, match=r"classes\[0\]\.pad_modulus_kN_per_mm_per_m: must be >= 0\.1 .*got 0"):
         parse_design(d, "d.toml")
 
 
@@ -154,9 +154,11 @@ def test_stiffening_one_plate_raises_the_stiffness_near_it_by_what_the_evaluator
 # ---- exports ---------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("fmt", ["csv", "json", "xlsx"])
 def test_pad_table_export_reads_back_to_the_same_tables(tmp_path, cn18, fmt):
-    rows, plates = pad_tables("table2", cn18)
+    table = pad_tables("table2", cn18)
+    rows, plates = table.classes, table.plates
     out = export_pad_table("table2", cn18, fmt, tmp_path / f"pads.{fmt}")
-    back_rows, back_plates = read_pad_table(fmt, out)
+    back = read_pad_table(fmt, out)
+    back_rows, back_plates = back.classes, back.plates
     assert len(back_rows) == len(rows) and len(back_plates) == len(plates)
     for a, b in zip(rows, back_rows):
         assert str(a["class_id"]) == str(b["class_id"])
@@ -167,9 +169,9 @@ def test_pad_table_export_reads_back_to_the_same_tables(tmp_path, cn18, fmt):
 
 
 def test_pad_table_counts_every_governed_plate_once(cn18):
-    rows, plates = pad_tables("table2", cn18)
-    assert sum(r["pads_per_turnout"] for r in rows) == len(plates)
-    assert {p["sleeper"] for p in plates} == set(range(1, 116))
+    table = pad_tables("table2", cn18)
+    assert sum(r["pads_per_turnout"] for r in table.classes) == len(table.plates)
+    assert {p["sleeper"] for p in table.plates} == set(range(1, 116))
 
 
 # ---- command line ---------------------------------------------------------------------------------------
@@ -202,4 +204,5 @@ def test_a_bad_design_file_exits_2_without_traceback(tmp_path):
     bad.write_text('[design]\nname = "x"\ndefault_pad_modulus_kN_per_mm_per_m = -5\n')
     res = run("compare", str(bad))
     assert res.returncode == 2
-    assert "Traceback" not in res.stderr and "default_pad_modulus_kN_per_mm_per_m: must be > 0" in res.stderr
+    assert "Traceback" not in res.stderr
+    assert "design.default_pad_modulus_kN_per_mm_per_m: must be >= 0.1" in res.stderr

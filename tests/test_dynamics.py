@@ -1,7 +1,8 @@
-"""Specification of the vehicle-turnout dynamics (padopt.dynamics.track / integrator / simulate / cases /
-confirm). Expected numbers come from physics (energy conservation, statics, the Newmark period formula)
-or from an independent computation (scipy's sparse direct solver on the static model's matrix, the static
-evaluator's compliance, closed-form Timoshenko shape functions). Long checks are marked slow.
+"""Specification of the vehicle-turnout dynamics (padopt.dynamics: track, integrator, contact_path, schedule,
+statics, coupled, cases; padopt.workflows.confirm). Expected numbers come from physics (energy conservation,
+statics, the Newmark period formula) or from an independent computation (scipy's sparse direct solver on the
+static model's matrix, the static evaluator's compliance, closed-form Timoshenko shape functions). Long
+checks are marked slow.
 """
 import json
 import math
@@ -11,31 +12,37 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
-from padopt.dynamics.cases import UNIFORM, Case, case_track, uniform_layout
-from padopt.dynamics.confirm import confirm, read_timeseries
+from padopt.dynamics.cases import UNIFORM, case_track, design_case, uniform_layout
 from padopt.dynamics.contact import load_rail_geometry
+from padopt.dynamics.contact_path import contact_path, vehicle_sides
+from padopt.dynamics.coupled import prepare, track_solver
 from padopt.dynamics.integrator import (
     BlockSolver,
     CondensedSolver,
     Newmark,
-    integrate_linear,
-    numerical_period_ratio,
+    blocks_matvec2,
+    chain_back,
     partition,
     reduce_chains,
+    sym_band_matvec2,
     widen,
 )
-from padopt.dynamics.simulate import (
-    SLOTS_PER_WHEEL,
-    contact_path,
-    prepare,
-    timoshenko_point_load,
-    vehicle_sides,
+from padopt.dynamics.march import (
+    VehicleArrays,
+    newmark_advance,
+    newmark_coefficients,
+    track_free_response,
+    vehicle_free_response,
 )
+from padopt.dynamics.schedule import SLOTS_PER_WHEEL, timoshenko_point_load
 from padopt.dynamics.track import build_track, extend_layout, load_track_dynamics
+from padopt.dynamics.vehicle import dof_index, load_vehicle, vehicle_file
 from padopt.fe.elements import timoshenko_beam
 from padopt.fe.evaluator import Evaluator
 from padopt.layout.load import load_layout
 from padopt.layout.plain import plain_track
+from padopt.io.confirm_outputs import read_timeseries
+from padopt.workflows.confirm import confirm
 
 SPEED = 250 / 3.6  # m/s
 
@@ -51,8 +58,8 @@ def cn18():
 
 
 @pytest.fixture(scope="module")
-def original(params):
-    return case_track(Case("original"), "cn18", "main", params)
+def original(params, cn18):
+    return case_track(design_case("original", cn18), cn18, "main", params)
 
 
 @pytest.fixture(scope="module")
@@ -67,13 +74,29 @@ def peaks(result, lo, hi):
 
 
 # --- the integrator ---------------------------------------------------------------------------------------
+def march_free_vibration(M, K, u0, v0, dt, n_steps):
+    """Free vibration of M u'' + K u = 0 stepped by the time loop's own vehicle kernels (the free response
+    through the effective inverse, then the Newmark update; padopt.dynamics.march): (t, u, v)."""
+    coefficients = newmark_coefficients(dt)
+    n = len(u0)
+    system = VehicleArrays(M, np.zeros((n, n)), np.linalg.inv(K + coefficients.a0 * M), np.zeros(n), np.zeros((1, n)),
+                           np.zeros((n, 1)), np.zeros((1, 1)))
+    u, v = np.array(u0, float), np.array(v0, float)
+    a = np.linalg.solve(M, -K @ u)
+    us, vs = [u.copy()], [v.copy()]
+    for _ in range(n_steps):
+        newmark_advance(coefficients, u, v, a, vehicle_free_response(system, coefficients, u, v, a))
+        us.append(u.copy())
+        vs.append(v.copy())
+    return np.arange(n_steps + 1) * dt, np.array(us), np.array(vs)
+
+
 def test_newmark_conserves_the_energy_of_an_undamped_oscillator_at_any_time_step():
     # Average acceleration is unconditionally stable: no limit on omega*dt. With omega*dt = 50 (an explicit
     # central-difference scheme diverges above omega*dt = 2) the energy stays at its initial value.
     M, K = np.diag([2.0, 1.0]), np.array([[3e4, -1e4], [-1e4, 1e4]])
     omega = np.sqrt(np.linalg.eigvalsh(np.linalg.solve(M, K))).max()
-    dt = 50.0 / omega
-    _, u, v, _ = integrate_linear(M, np.zeros((2, 2)), K, lambda t: np.zeros(2), [1e-3, -2e-3], [0.1, 0.0], dt, 2000)
+    _, u, v = march_free_vibration(M, K, [1e-3, -2e-3], [0.1, 0.0], 50.0 / omega, 2000)
     energy = 0.5 * np.einsum("ti,ij,tj->t", v, M, v) + 0.5 * np.einsum("ti,ij,tj->t", u, K, u)
     assert np.abs(energy / energy[0] - 1).max() < 1e-10
 
@@ -82,13 +105,13 @@ def test_newmark_period_elongation_matches_the_theory():
     # T_num / T = (omega dt / 2) / atan(omega dt / 2): measure it from the zero crossings of a free 1-DOF
     # oscillation with omega dt = 0.5 (expected ratio 1.0206); tolerance 1e-4.
     omega, dt = 2 * np.pi * 10.0, 0.5 / (2 * np.pi * 10.0)
-    t, u, _, _ = integrate_linear(np.eye(1), np.zeros((1, 1)), np.eye(1) * omega**2, lambda t: np.zeros(1),
-                                  [1.0], [0.0], dt, 4000)
+    t, u, _ = march_free_vibration(np.eye(1), np.eye(1) * omega**2, [1.0], [0.0], dt, 4000)
     x = u[:, 0]
     i = np.nonzero((x[:-1] > 0) & (x[1:] <= 0))[0]
     crossings = t[i] + dt * x[i] / (x[i] - x[i + 1])
     period = np.mean(np.diff(crossings))
-    assert period / (2 * np.pi / omega) == pytest.approx(numerical_period_ratio(omega, dt), rel=1e-4)
+    half = omega * dt / 2
+    assert period / (2 * np.pi / omega) == pytest.approx(half / np.arctan(half), rel=1e-4)
 
 
 def test_track_solver_equals_a_sparse_direct_solve(small_track):
@@ -129,21 +152,19 @@ def test_chain_reduction_keeps_the_static_stiffness_exactly(original):
 
 
 def test_undamped_track_conserves_energy_with_the_reduced_chains(small_track):
-    # Free vibration of the undamped plain track (3 kHz chain modes) after an impulse, stepped with the
-    # condensed solver at dt = 1 ms: the discrete energy u'Ku/2 + v'Mv/2 is conserved (1e-9 relative).
-    tr = small_track
-    st = tr.info["slice_offset"]
-    Kp, Mp = partition(tr.K, tr.n_rail_dof, st), partition(tr.M, tr.n_rail_dof, st)
-    Cp = partition(0.0 * tr.C, tr.n_rail_dof, st)
-    ch = reduce_chains(Kp, Mp, Cp, 3000.0)
-    w = max(Kp.rail.shape[1], Mp.rail.shape[1])
-    Kr, Mr = widen(Kp.rail, w), widen(Mp.rail, w)
-    nm = Newmark(1e-3)
-    solver = BlockSolver.factor(Kr + nm.a0 * Mr, replace(ch, c_value=0.0 * ch.c_value, C=0.0 * ch.C), nm.a0, 0.0)
+    # Free vibration of the undamped plain track (3 kHz chain modes) after an impulse, stepped by the time
+    # loop's own track kernels (free response, chain back substitution, Newmark update) at dt = 1 ms: the
+    # discrete energy u'Ku/2 + v'Mv/2 of the reduced track is conserved (1e-9 relative).
+    tr = replace(small_track, C=0.0 * small_track.C)
+    coefficients = newmark_coefficients(1e-3)
+    solver = track_solver(tr, Newmark(1e-3), 3000.0, band=1)
+    arrays, ch = solver.arrays, solver.chains
     nr = tr.n_rail_dof
+    Kp = partition(tr.K, nr, tr.info["slice_offset"])
+    Mr = arrays.rail_mass
+    Kr = widen(Kp.rail, Mr.shape[1])
 
     def apply(band, blocks, coupling, x):
-        from padopt.dynamics.integrator import blocks_matvec2, sym_band_matvec2
         out = np.zeros_like(x)
         sym_band_matvec2(band, x[:nr], 0 * band, x[:nr], out[:nr])
         blocks_matvec2(blocks, x[nr:], 0 * blocks, x[nr:], ch.off, ch.ptr, out[nr:])
@@ -152,20 +173,20 @@ def test_undamped_track_conserves_energy_with_the_reduced_chains(small_track):
             np.add.at(out[nr:], ch.row, coupling * x[ch.dof])
         return out
 
-    K = lambda x: apply(Kr, ch.K, ch.k_value, x)
-    M = lambda x: apply(Mr, ch.M, None, x)
-    u = np.zeros(nr + ch.n)
-    v = np.zeros_like(u)
+    def energy(u, v):
+        return 0.5 * u @ apply(Kr, ch.K, ch.k_value, u) + 0.5 * v @ apply(Mr, ch.M, None, v)
+
+    n = nr + ch.n
+    u, v, a = np.zeros(n), np.zeros(n), np.zeros(n)
     v[tr.model.w_dof_at("right", 7.2)] = 0.1  # an impulse on one rail node: u = 0, v given, a = 0
-    a = np.zeros_like(u)
-    e0 = 0.5 * v @ M(v)
+    e0 = energy(u, v)
+    xh, yh, b, ys = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(ch.n)
     for _ in range(300):
-        x, _y = nm.history(u, v, a)
-        u_new = solver.solve(M(x))
-        v, a = nm.update(u, v, a, u_new)
-        u = u_new
-    e = 0.5 * u @ K(u) + 0.5 * v @ M(v)
-    assert e == pytest.approx(e0, rel=1e-9)
+        track_free_response(arrays, coefficients, u, v, a, xh, yh, b, ys)
+        chain_back(ys, arrays.back_X, arrays.back_start, arrays.back_length, arrays.coupling_dof, b[:nr])
+        b[nr:] = ys
+        newmark_advance(coefficients, u, v, a, b)
+    assert energy(u, v) == pytest.approx(e0, rel=1e-9)
 
 
 # --- the track --------------------------------------------------------------------------------------------
@@ -282,14 +303,21 @@ def test_point_load_interpolation_is_the_exact_timoshenko_solution():
 
 
 # --- statics of the coupled system ---------------------------------------------------------------------------
+def static_wheel_load_N(vehicle) -> float:
+    """The static load of each wheel of a car symmetric front/rear and left/right, from an independent sum:
+    the car's mass (car body, 2 bogie frames, 4 wheelsets) times g over its 8 wheels."""
+    p = vehicle.parameters
+    mass = p.carbody_mass_kg + 2 * p.bogie_frame_mass_kg + 4 * p.wheelset_mass_kg
+    return mass * p.gravity_m_per_s2 / 8
+
+
 def test_at_rest_the_contact_forces_equal_the_static_wheel_loads(original):
-    # The car standing on the plain approach: each wheel carries W/8 (the symmetric car's rigid-rail load,
-    # 61.66 kN) within 1e-6 and the contact forces sum to the car's weight within 1e-9.
+    # The car standing on the plain approach on the flexible track: each wheel carries its eighth of the car's
+    # weight (61.66 kN) to the Newton tolerance of the static solve, 1e-12 (achieved: 2e-16).
     m = prepare(original, lead_start_m=-20.0, lead_end_m=-19.9)
-    _, P, _ = m.static_state(0)
+    P = m.static_state(0).P
     wheel = P.reshape(-1, SLOTS_PER_WHEEL).sum(axis=1)
-    assert wheel.sum() == pytest.approx(m.vehicle.total_weight_N(), rel=1e-9)
-    np.testing.assert_allclose(wheel, m.vehicle.static_wheel_loads(), rtol=1e-6)
+    np.testing.assert_allclose(wheel, static_wheel_load_N(m.vehicle), rtol=1e-12)
 
 
 def _superposition_check(m, steps, record, tol):
@@ -329,16 +357,21 @@ def test_quasi_static_rail_deflection_matches_the_static_stiffness(original):
     the rail deflection under each contact of the leading wheelset equals P/K of the static evaluator at that
     node plus the deflection there caused by the other contacts (other wheels 2.5-20 m away and the other
     rail of the same wheelset through the sleepers), those influences taken from an independent sparse LU of
-    the static matrix. Without the interaction term z/(P/K) ranges 0.96-1.00, so the 3 % requirement needs
-    it; with it the agreement is ~1e-12, asserted at 3 %."""
+    the static matrix. Both sides are the same static model solved by different factorisations, so they agree
+    to round-off: 6e-13 observed, asserted at 1e-11. (Without the interaction term z/(P/K) ranges
+    0.96-3.5.)"""
     xs = np.arange(-0.3, 69.0, 0.6) + 0.15
     m = prepare(original, dt=0.6 / SPEED, lead_start_m=xs[0], lead_end_m=xs[-1])
 
-    def record(step):
-        _, P, u = m.static_state(step)
-        return P, m.rail_displacement_at_slots(step, u, P)
+    s = m.schedule
 
-    _superposition_check(m, range(0, len(m.schedule.x_lead), 2), record, 0.03)
+    def record(step):
+        # the rail displacement under each slot, N u + c_local P (exact Timoshenko interpolation)
+        st = m.static_state(step)
+        z = np.einsum("ck,ck->c", s.shape[step], st.u[s.dofs[step]]) + s.c_local[step] * st.P
+        return st.P, np.where(np.isfinite(s.h[step]), z, np.nan)
+
+    _superposition_check(m, range(0, len(m.schedule.x_lead), 2), record, 1e-11)
 
 
 @pytest.mark.slow
@@ -369,7 +402,6 @@ def crossing_runs(original):
 def test_carbody_acceleration_is_the_air_springs_net_force_over_the_carbody_mass(crossing_runs):
     # Newton's second law for the car body, from the run's own positions: m_c z'' = m_c g - sum of the air
     # springs' and dampers' compression forces (rates by central differences). 1e-3 of the largest m_c z''.
-    from padopt.dynamics.vehicle import dof_index, load_vehicle
     _, r = crossing_runs[1e-4]
     car = load_vehicle("crh2")
     p = car.parameters
@@ -443,31 +475,68 @@ def test_doubling_the_chain_mode_cutoff_changes_no_crossing_peak_by_more_than_2_
 
 
 # --- confirm ----------------------------------------------------------------------------------------------------
-def test_confirm_writes_summary_timeseries_and_figures_and_resumes(tmp_path):
-    kw = {"out_dir": tmp_path, "n_jobs": 2, "lead_start_m": -17.0, "lead_end_m": -14.0, "progress": False}
-    s = confirm(["original"], **kw)
+CONFIRM_RUN = {"n_jobs": 2, "lead_start_m": -17.0, "lead_end_m": -14.0, "progress": False}
+
+
+@pytest.fixture(scope="module")
+def confirmed(tmp_path_factory):
+    """A short confirmation of the original design (3 m of plain approach): (out_dir, summary)."""
+    out = tmp_path_factory.mktemp("confirm")
+    return out, confirm(["original"], out_dir=out, **CONFIRM_RUN)
+
+
+def test_confirm_summary_lists_uniform_then_the_designs_and_is_written_as_returned(confirmed):
+    out, s = confirmed
     assert list(s["cases"]) == [UNIFORM, "original"]
     for case in s["cases"].values():
-        assert case["wall_s"] > 0
         e = case["panels"]["plain_before"]
         for key in ("carbody_acc_max_m_s2", "wheel_force_max_kN", "wheel_force_min_kN", "unloading_rate_max",
                     "rail_displacement_max_mm"):
             assert math.isfinite(e[key])
-        assert 55 < e["wheel_force_min_kN"] <= e["wheel_force_max_kN"] < 70
-    assert json.loads((tmp_path / "summary.json").read_text()) == s
-    ts = read_timeseries(tmp_path / "timeseries_original.csv")
+    assert json.loads((out / "summary.json").read_text()) == s
+
+
+def test_confirm_unloading_rate_is_relative_to_the_cars_static_wheel_load(confirmed):
+    # unloading = 1 - F/P0, so F_min / (1 - unloading_max) is the static wheel load the summary refers to: the
+    # car's weight over its 8 wheels (to the rigid-rail static solve's round-off, 1e-9).
+    _, s = confirmed
+    P0_kN = static_wheel_load_N(load_vehicle("crh2")) / 1e3
+    for case in s["cases"].values():
+        e = case["panels"]["plain_before"]
+        for side in ("", "other_side_"):
+            implied = e[side + "wheel_force_min_kN"] / (1 - e[side + "unloading_rate_max"])
+            assert implied == pytest.approx(P0_kN, rel=1e-9)
+
+
+def test_confirm_timeseries_start_from_the_static_wheel_load(confirmed):
+    # The first row is the static equilibrium on the flexible plain approach: each wheel of the leading
+    # wheelset carries the car's weight over 8 (to the 7 digits written, rel 1e-6).
+    out, _ = confirmed
+    ts = read_timeseries(out / "timeseries_original.csv")
     assert {"t_s", "x_lead_m", "carbody_acc_m_s2", "ws1_right_force_kN", "ws1_right_rail_disp_mm"} <= set(ts)
+    P0_kN = static_wheel_load_N(load_vehicle("crh2")) / 1e3
+    assert ts["ws1_right_force_kN"][0] == pytest.approx(P0_kN, rel=1e-6)
+    assert ts["ws1_left_force_kN"][0] == pytest.approx(P0_kN, rel=1e-6)
+
+
+def test_confirm_draws_the_three_figures(confirmed):
+    out, _ = confirmed
     for name in ("fig_carbody_acceleration.png", "fig_wheel_force.png", "fig_rail_displacement.png"):
-        assert (tmp_path / name).stat().st_size > 1000
-    stamp = (tmp_path / "timeseries_uniform.csv").stat().st_mtime_ns
-    again = confirm(["original"], **kw)
+        assert (out / name).stat().st_size > 1000
+
+
+def test_confirm_resumes_without_running_a_finished_case_again(confirmed):
+    out, s = confirmed
+    stamp = (out / "timeseries_uniform.csv").stat().st_mtime_ns
+    again = confirm(["original"], out_dir=out, **CONFIRM_RUN)
     assert again["cases"] == s["cases"]
-    assert (tmp_path / "timeseries_uniform.csv").stat().st_mtime_ns == stamp
+    assert (out / "timeseries_uniform.csv").stat().st_mtime_ns == stamp
 
 
 def test_confirm_reruns_a_case_when_an_input_file_changed(tmp_path):
-    # Resume must not reuse results computed with other data: edit the vehicle file between two calls.
-    from padopt.dynamics.vehicle import vehicle_file
+    # Resume must not reuse results computed with other data: make the wheelsets 200 kg heavier in the vehicle
+    # file between two calls. The case runs again with the new car: its time series now starts from the
+    # heavier car's static wheel load (+0.98 kN; to the 7 digits written).
     car = tmp_path / "car.toml"
     car.write_text(vehicle_file("crh2").read_text())
     kw = {"out_dir": tmp_path / "run", "n_jobs": 1, "lead_start_m": -17.0, "lead_end_m": -16.0, "progress": False,
@@ -476,4 +545,5 @@ def test_confirm_reruns_a_case_when_an_input_file_changed(tmp_path):
     car.write_text(car.read_text().replace("wheelset_mass_kg = 2200.0", "wheelset_mass_kg = 2400.0"))
     second = confirm([], **kw)
     assert second["cases"][UNIFORM]["key"] != first["cases"][UNIFORM]["key"]
-    assert second["cases"][UNIFORM]["wall_s"] != first["cases"][UNIFORM]["wall_s"]  # run again, not reused
+    start = read_timeseries(tmp_path / "run" / "timeseries_uniform.csv")["ws1_right_force_kN"][0]
+    assert start == pytest.approx(static_wheel_load_N(load_vehicle(car)) / 1e3, rel=1e-6)

@@ -12,8 +12,9 @@ import pytest
 import padopt
 from padopt.errors import InputError
 from padopt.layout import cn18 as gen
-from padopt.layout.export import layout_to_toml
+from padopt.layout.export import layout_to_toml, number
 from padopt.layout.load import builtin_path, load_layout
+from padopt.layout.units import UNITS
 
 G, R, A, H = 1.435, 1100.0, 31.729, 0.0365
 
@@ -117,7 +118,19 @@ def test_both_routes_have_a_stock_and_an_inner_rail_everywhere(cn18):
 
 
 def test_shipped_cn18_file_is_what_the_generator_writes():
-    assert builtin_path("cn18").read_text().strip() == gen.to_toml(provenance=gen.PROVENANCE).strip()
+    assert builtin_path("cn18").read_text() == gen.to_toml(provenance=gen.PROVENANCE)
+
+
+def test_the_generator_builds_exactly_the_layout_the_shipped_file_loads_to(cn18):
+    """The generator rounds to the file's precision, so the Layout in code and the file are the same."""
+    assert replace(gen.build(), source="") == replace(cn18, source="")
+
+
+def test_the_generator_and_plain_track_share_the_published_track_values():
+    from padopt.layout import plain
+
+    assert gen.GAUGE is plain.GAUGE and gen.RAIL_PAD is plain.RAIL_PAD
+    assert gen.PLAIN_FASTENER is plain.PLAIN_FASTENER and gen.BALLAST_MODULUS is plain.BALLAST_MODULUS
 
 
 # ---- plain track --------------------------------------------------------------------------------------
@@ -142,6 +155,8 @@ def _close(a, b, path="layout"):
 
 
 def test_plain_builtin_equals_the_plain_track_constructor_defaults():
+    # to 1e-12: the shipped file was written before the writer wrote exact decimals (its CN60 area reads
+    # 77.45000000000002 cm2 where plain_track's is 77.45 cm2)
     _close(load_layout("plain"), padopt.plain_track())
 
 
@@ -167,11 +182,26 @@ def test_export_then_load_gives_an_identical_cn18(tmp_path, cn18):
     assert replace(load_layout(out), source="") == replace(cn18, source="")
 
 
-def test_a_layout_built_in_code_round_trips_through_toml(tmp_path):
-    lay = padopt.plain_track(n_sleepers=25, fixed_sleepers=True)
+def test_a_layout_built_in_code_round_trips_through_toml_exactly(tmp_path):
+    lay = padopt.plain_track(n_sleepers=25, fixed_sleepers=True, rail_pad=123.456789e6, pitch=0.61)
     path = tmp_path / "p.toml"
     path.write_text(layout_to_toml(lay))
-    _close(load_layout(path), lay)
+    assert replace(load_layout(path), source="") == lay
+
+
+@pytest.mark.parametrize("si, unit, text", [(77.45 * 1e-4, "cm2", "77.45"), (219.208 * 1e6, "kN_per_mm", "219.208"),
+                                            (0.6, "m", "0.6"), (206.0 * 1e9, "GPa", "206.0")])
+def test_the_writer_writes_the_shortest_decimal_of_a_value(si, unit, text):
+    assert number(si, unit) == text
+
+
+@pytest.mark.parametrize("unit", ["m", "mm", "cm2", "cm4", "kN_per_mm", "kN_per_mm_per_m", "GPa"])
+def test_every_written_number_reads_back_to_the_same_si_value(unit):
+    """The loader multiplies the decimal by the unit's factor: that product is the value written."""
+    rng = np.random.default_rng(7)
+    factor = UNITS[unit][1]
+    values = factor * 10.0 ** rng.uniform(-3, 4, 2000)
+    assert all(float(number(v, unit)) * factor == v for v in values)
 
 
 # ---- validation ---------------------------------------------------------------------------------------
@@ -188,9 +218,9 @@ def _first_plate_line(text):
 
 CASES = {
     "non-positive pad": (lambda t: ("pad_modulus_kN_per_mm_per_m = 1", "pad_modulus_kN_per_mm_per_m = -1"),
-                         r"plates\[0\]\.pad_modulus_kN_per_mm_per_m: must be > 0"),
+                         r"plates\[0\]\.pad_modulus_kN_per_mm_per_m: must be >= 0\.1 and <= 100000 \(kN/mm\)/m"),
     "zero rail pad": (lambda t: ("rail_pads_kN_per_mm = [200.0]", "rail_pads_kN_per_mm = [0.0]"),
-                      r"plates\[0\]\.rail_pads_kN_per_mm\[0\]: must be > 0"),
+                      r"plates\[0\]\.rail_pads_kN_per_mm\[0\]: must be >= 0\.1 .*got 0\.0"),
     "unknown rail": (lambda t: ('rails = ["left"]', 'rails = ["lefty"]'), r"plates\[0\]\.rails\[0\]: rail 'lefty'"),
     "plate outside sleeper": (lambda t: (_first_plate_line(t), _first_plate_line(t).replace(
         "y_max_m = 1.0", "y_max_m = 2.0", 1)), r"plates\[0\]: plate .* is outside its sleeper 1"),
@@ -199,8 +229,19 @@ CASES = {
     "unknown unit": (lambda t: ("pitch_m = 0.6", "pitch_ft = 2.0"), r"layout\.pitch_ft: unknown unit 'ft'"),
     "missing key": (lambda t: ("pitch_m = 0.6\n", "\n"), r"layout\.pitch: missing"),
     "unknown key": (lambda t: ("pitch_m = 0.6\n", "pitch_m = 0.6\ncolour = 1\n"), r"layout\.colour: unknown key"),
+    "given twice": (lambda t: ("pitch_m = 0.6\n", "pitch_m = 0.6\npitch_mm = 600.0\n"),
+                    r"layout\.pitch_mm: given twice \(also as 'pitch_m'\)"),
     "wrong dimension": (lambda t: ("pitch_m = 0.6", "pitch_kN_per_mm = 0.6"),
                         r"layout\.pitch_kN_per_mm: unit 'kN_per_mm' is a stiffness, expected a length"),
+    "rail starts after its first seat": (lambda t: ("x_start_m = 0.0", "x_start_m = 1.0"),
+                                         r"rails\[0\]\.x_start_m: the rail starts at x = 1\.000 m, after its seat "
+                                         r"seat_sleepers\[0\]"),
+    "route with a gap": (lambda t: ('inner = [{rail = "right", from_m = 0.0,', 'inner = [{rail = "right", from_m = 0.0, '
+                                    'to_m = 20.0}, {rail = "right", from_m = 21.0,'),
+                         r"routes\.main\.inner\[1\]\.from_m: starts at x = 21\.000 m, but the segment before ends "
+                         r"at 20\.000 m"),
+    "unknown calibration key": (lambda t: ("standard_plate_length_m = 0.5", "plate_colour_m = 0.5"),
+                                r"calibration\.plate_colour_m: unknown key"),
     "block group not a name": (lambda t: ("spacer_blocks = [\n]", 'spacer_blocks = [\n  {x_m = 6.0, rails = '
                                           '["left", "right"], stiffness_kN_per_mm = 5000.0, group = 3},\n]'),
                                r"spacer_blocks\[0\]\.group: must be"),
@@ -244,7 +285,7 @@ def test_layout_check_exits_2_with_one_line_and_no_traceback(tmp_path, plain_tex
                          text=True)
     assert res.returncode == 2
     assert "Traceback" not in res.stderr
-    assert "layout.pitch_m: must be > 0" in res.stderr
+    assert "layout.pitch_m: must be >= 0.3 and <= 1 m" in res.stderr
 
 
 def test_layout_check_accepts_the_builtin_files():

@@ -1,21 +1,52 @@
-"""The optimiser on a problem with a known optimum, and its reports.
+"""The optimiser: its gradients, its methods on a problem with a known optimum, the stages of the study.
+
+Symbols: x pad moduli ((kN/mm)/m), K track stiffness at the problem's points (N/m), dev = K / K_plain - 1,
+h the step of a Taylor test along a direction d.
 
 Known optimum: plain track with one over-stiff plate pad. Every other pad already gives plain-track
 stiffness, so the only design with zero deviation from plain track softens exactly that pad back to the
-plain value k_plain = 66.67 kN/mm / plate length (the 50 kN/mm fastener with the 200 kN/mm rail pad)."""
+plain value k_plain = 66.67 kN/mm / plate length (the 50 kN/mm fastener with the 200 kN/mm rail pad).
+
+Taylor tests: for a gradient g of f, the first-order remainder |f(x + h d) - f(x)| falls as h and the
+second-order remainder |f(x + h d) - f(x) - h g.d| as h^2; the observed orders over halvings of h are
+asserted. A wrong gradient leaves the second order at 1."""
+import json
+import subprocess
+import sys
 from dataclasses import replace
 
+import casadi as ca
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 import padopt
 from padopt.design.model import design_plates
+from padopt.fe.evaluator import Evaluator
 from padopt.layout.export import layout_to_toml
-from padopt.optimise.methods import METHODS
-from padopt.optimise.problem import SCALE, Problem, Settings
-from padopt.optimise.run import optimise
+from padopt.optimise.classes import class_problem, default_moduli, discretise
+from padopt.optimise.methods import K_SCALE, METHODS, smooth_aggregates, step_rows, stiffness_callback
+from padopt.optimise.problem import (
+    FEASIBILITY_TOL,
+    SCALE,
+    Problem,
+    Regularisation,
+    Settings,
+    feasible,
+    misses,
+)
+from padopt.optimise.run import (
+    ClassValues,
+    confirm_limits_with_full_model,
+    optimise,
+    rounded_limits,
+    verification,
+)
+from padopt.optimise.search import UNPLACED, Placement, merged_runs, search_runs
+from padopt.workflows.optimise import optimise_to_folder
 
 STIFF_SLEEPER = 20
+OBJECTIVES = ("maxdev", "rms", "ratio")
 
 
 @pytest.fixture(scope="module")
@@ -28,10 +59,135 @@ def stiff_layout():
 
 
 @pytest.fixture(scope="module")
-def stiff_problem(stiff_layout):
+def stiff_evaluator(stiff_layout):
+    return Evaluator(stiff_layout[0])
+
+
+@pytest.fixture(scope="module")
+def stiff_problem(stiff_layout, stiff_evaluator):
     lay, j = stiff_layout
-    ev = padopt.Evaluator(lay)
-    return Problem(ev, Settings()), lay, j
+    return Problem(stiff_evaluator, Settings()), lay, j
+
+
+def _x_and_direction(n: int, seed: int = 0):
+    """A generic point ((kN/mm)/m) and a unit-size direction."""
+    rng = np.random.default_rng(seed)
+    return rng.uniform(60.0, 160.0, n), rng.uniform(-1.0, 1.0, n)
+
+
+def remainder_orders(f, x, d, df_d, h0: float, halvings: int = 4):
+    """Observed orders of the first- and second-order Taylor remainders of f at x along d (df_d = f'(x) d)."""
+    f0 = np.asarray(f(x), float)
+    hs = h0 / 2.0 ** np.arange(halvings + 1)
+    r1 = np.array([np.linalg.norm(np.asarray(f(x + h * d), float) - f0) for h in hs])
+    r2 = np.array([np.linalg.norm(np.asarray(f(x + h * d), float) - f0 - h * np.asarray(df_d)) for h in hs])
+    return np.log2(r1[:-1] / r1[1:]), np.log2(r2[:-1] / r2[1:])
+
+
+def assert_taylor(f, x, d, df_d, h0):
+    first, second = remainder_orders(f, x, d, df_d, h0)
+    assert np.allclose(first, 1.0, atol=0.1), first
+    assert np.allclose(second, 2.0, atol=0.1), second
+
+
+# ---- gradients ----------------------------------------------------------------------------------------
+def test_the_problem_stiffness_gradient_per_plate_passes_the_taylor_test(stiff_problem):
+    problem = stiff_problem[0]
+    x, d = _x_and_direction(problem.n)
+    dK = problem.evaluate(x, gradient=True).dK
+    assert_taylor(lambda z: problem.evaluate(z).K, x, d, dK @ d, h0=1.0)
+
+
+def test_the_problem_stiffness_gradient_per_class_passes_the_taylor_test(cn18_evaluator):
+    lay = cn18_evaluator.layout
+    x_plates = default_moduli(lay)[design_plates(lay)] / SCALE
+    problem = class_problem(cn18_evaluator, Settings(), discretise(lay, 0.8 * x_plates, 4, 3))
+    x, d = _x_and_direction(problem.n, seed=1)
+    dK = problem.evaluate(x, gradient=True).dK
+    assert_taylor(lambda z: problem.evaluate(z).K, x, d, dK @ d, h0=1.0)
+
+
+def test_the_regularisation_gradient_passes_the_taylor_test(stiff_problem):
+    base = stiff_problem[0]
+    x, d = _x_and_direction(base.n, seed=2)
+    problem = Problem(base.evaluator, base.settings, regularisation=Regularisation(0.01, np.full(base.n, 100.0)))
+    assert_taylor(lambda z: problem.regularisation_term(z)[0], x, d, problem.regularisation_term(x)[1] @ d, h0=4.0)
+
+
+@pytest.mark.parametrize("objective", OBJECTIVES)
+def test_the_smooth_objective_and_every_constraint_aggregate_pass_the_taylor_test(stiff_problem, objective):
+    problem = Problem(stiff_problem[0].evaluator, Settings(objective=objective))
+    x, d = _x_and_direction(problem.n, seed=3)
+    rho = 300.0
+    at = smooth_aggregates(problem, x, rho)
+    assert len(at.constraints) == 1 + len(problem.rails) + 1  # band, each rail's variation, inner/stock
+    # a step of h0 changes dev by about 1e-4, where rho * change << 1 (KS is smooth on that scale)
+    assert_taylor(lambda z: smooth_aggregates(problem, z, rho).objective.value, x, d, at.objective.gradient @ d,
+                  h0=0.02)
+    for i, c in enumerate(at.constraints):
+        assert_taylor(lambda z, i=i: smooth_aggregates(problem, z, rho).constraints[i].value, x, d,
+                      c.gradient @ d, h0=0.02)
+
+
+def test_the_ipopt_stiffness_callback_jacobian_passes_the_taylor_test(stiff_problem):
+    problem = stiff_problem[0]
+    x, d = _x_and_direction(problem.n, seed=4)
+    callback = stiffness_callback(problem, sp.csc_matrix(problem.evaluate(x, gradient=True).dK != 0.0))
+    z = ca.MX.sym("x", problem.n)
+    f = ca.Function("f", [z], [callback(z), ca.jacobian(callback(z), z)])
+    J = np.array(f(x)[1])
+    assert_taylor(lambda y: np.array(f(y)[0]).ravel(), x, d, J @ d, h0=1.0)
+    assert np.allclose(J, problem.evaluate(x, gradient=True).dK / K_SCALE, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("objective", OBJECTIVES)
+def test_the_convex_step_rows_are_the_first_order_model_of_their_constraints(stiff_problem, objective):
+    """Each row G z <= h at x (epigraph and slack variables at 0) reads -h(x) + G_y y <= 0 with y = J dx /
+    K_SCALE: the rows' values at x + dx are -h(x + dx), and G_y y must be their first-order change."""
+    problem = Problem(stiff_problem[0].evaluator, Settings(objective=objective))
+    x, d = _x_and_direction(problem.n, seed=5)
+    e = problem.evaluate(x, gradient=True)
+    rows = step_rows(problem, e.K, e.dK, x, radius=20.0)
+    n, m = problem.n, len(e.K)
+    y = rows.E[:, :n] @ d  # the equality rows E z = 0 define y from dx
+    assert np.allclose(y, e.dK @ d / K_SCALE, rtol=1e-12, atol=0)
+    change = rows.G[:, n:n + m] @ y
+
+    def row_values(z):
+        f = problem.evaluate(z).K
+        return -step_rows(problem, f, np.zeros_like(e.dK), z, 20.0).h
+
+    assert_taylor(row_values, x, d, change, h0=1.0)
+    if objective == "rms":  # the least-squares term is the linearised deviation
+        q = rows.lsq
+        assert_taylor(lambda z: problem.deviation(problem.evaluate(z).K), x, d, q.weight * y, h0=1.0)
+        assert np.allclose(-q.target, problem.deviation(e.K), rtol=1e-14, atol=1e-15)
+
+
+# ---- the constraint set ----------------------------------------------------------------------------
+def test_a_margin_short_by_less_than_the_tolerance_is_met_and_by_more_is_missed():
+    margins = {"band": {"margin": -0.5 * FEASIBILITY_TOL}, "variation": {"margin": 0.2}}
+    assert feasible(margins) and not misses(margins["band"])
+    margins["band"]["margin"] = -2.0 * FEASIBILITY_TOL
+    assert not feasible(margins) and misses(margins["band"])
+
+
+def test_the_objective_is_the_worst_value_of_its_constraint_family(stiff_problem):
+    problem = stiff_problem[0]
+    K = problem.evaluate(np.full(problem.n, 90.0)).K
+    m = problem.margins(K)
+    dev = problem.deviation(K)
+    assert Problem(problem.evaluator, Settings(objective="maxdev")).objective_value(K) == np.abs(dev).max()
+    assert Problem(problem.evaluator, Settings(objective="ratio")).objective_value(K) == m["variation"]["worst"]
+    assert m["variation"]["worst"] == max(K[i].max() / K[i].min() for i in problem.rails.values())
+    assert Problem(problem.evaluator, Settings(objective="rms")).objective_value(K) == np.sqrt(np.mean(dev**2))
+
+
+# ---- the methods on a known optimum --------------------------------------------------------------------
+# What each method reaches (objective: max |dev|; the pad and the others relative to k_plain). SLSQP works
+# on KS aggregates (an upper bound within log(n)/rho of the max) and stops at its iteration limit; IPOPT
+# stops at its tolerance 1e-5; the convex method on a certified step.
+REACHED = {"scipy": (0.005, 0.07, 0.07), "casadi": (2e-5, 2e-5, 2e-5), "convex": (1e-6, 1e-6, 5e-6)}
 
 
 @pytest.mark.parametrize("method", ["scipy", "casadi", "convex"])
@@ -42,71 +198,74 @@ def test_every_method_softens_exactly_the_over_stiff_pad_back_to_plain(stiff_pro
     k_plain = lay.plates[0].pad_modulus / SCALE
     x0 = np.array([lay.plates[p].pad_modulus / SCALE for p in plates])
     res = METHODS[method](problem, x0)
-    K = problem.evaluate(res.x).K
-    assert problem.objective_value(K) < 0.005  # max deviation from plain track below 0.5 %
-    # softened from 3 k_plain to k_plain; the stiffness is flat in one pad near the optimum (its neighbours
-    # can compensate a little), so the pad itself is pinned to 10 % and the others stay within 10 %
-    assert res.x[col] == pytest.approx(k_plain, rel=0.10)
-    others = np.delete(res.x, col)
-    assert np.max(np.abs(others / k_plain - 1)) < 0.10
+    objective, pad, others = REACHED[method]
+    assert problem.objective_value(problem.evaluate(res.x).K) < objective
+    assert res.x[col] == pytest.approx(k_plain, rel=pad)  # softened from 3 k_plain
+    assert np.max(np.abs(np.delete(res.x, col) / k_plain - 1)) < others
 
 
 def test_the_over_stiff_plate_violates_the_band_before_optimisation(stiff_problem):
     problem, lay, _ = stiff_problem
     x0 = np.array([lay.plates[p].pad_modulus / SCALE for p in design_plates(lay)])
-    K = problem.evaluate(x0).K
-    m = problem.margins(K)
+    m = problem.margins(problem.evaluate(x0).K)
     assert m["band"]["worst"] > 0.10
     assert m["band"]["where"]["x_m"] == pytest.approx(lay.sleeper(STIFF_SLEEPER).x, abs=0.16)
 
 
-def test_the_whole_study_finds_one_class_on_the_stiff_plate(stiff_layout):
-    lay, j = stiff_layout
-    summary, design = optimise(lay, "convex", Settings(max_classes=2, min_run=1), full_check=False)
-    assert summary["feasible"]
-    assert summary["objective_value"] < 0.01
-    assert any(a.first_sleeper <= STIFF_SLEEPER <= a.last_sleeper for a in design.assignments) or \
-        summary["objective_value"] < 0.005
+# ---- the study ------------------------------------------------------------------------------------------
+def test_the_whole_study_finds_one_class_on_the_stiff_plate(stiff_evaluator):
+    study = optimise(stiff_evaluator, "convex", Settings(max_classes=2, min_run=1), full_check=False)
+    assert study.summary["feasible"]
+    assert study.summary["objective_value"] < 0.01
+    assert any(a.first_sleeper <= STIFF_SLEEPER <= a.last_sleeper for a in study.design.assignments) or \
+        study.summary["objective_value"] < 0.005
 
 
-def test_an_infeasible_problem_is_reported_with_the_binding_constraint(stiff_layout):
-    lay, _ = stiff_layout
+def test_an_infeasible_problem_is_reported_with_the_binding_constraint(stiff_evaluator):
     # pads may only be 20-30 (kN/mm)/m: far softer than plain track needs, so the band cannot hold
     s = Settings(max_classes=1, min_run=1, grid_lo=20.0, grid_hi=30.0)
-    summary, _ = optimise(lay, "convex", s, full_check=False, relax=False)
+    study = optimise(stiff_evaluator, "convex", s, full_check=False, relax=False)
+    summary = study.summary
     assert summary["feasible"] is False
     assert any(line.startswith("band") for line in summary["infeasible_report"]["binding"])
     assert summary["margins"]["band"]["margin"] < 0
-    assert "tightest_feasible" not in summary
+    assert "tightest_feasible" not in summary and study.relaxed is None
 
 
-def test_an_infeasible_problem_gets_the_tightest_band_it_can_meet(stiff_layout):
+def test_an_infeasible_problem_gets_the_tightest_band_it_can_meet(stiff_evaluator):
     """Same pads as above (20-30 (kN/mm)/m): the relaxed band is the smallest 0.5 % step at or above the
     relaxed design's own max deviation, that design meets it, and the ratio limit is never tightened."""
-    lay, _ = stiff_layout
     s = Settings(max_classes=1, min_run=1, grid_lo=20.0, grid_hi=30.0)
-    summary, _ = optimise(lay, "convex", s, full_check=False)
-    t = summary["tightest_feasible"]
+    study = optimise(stiff_evaluator, "convex", s, full_check=False)
+    t = study.summary["tightest_feasible"]
     assert t["feasible"] is True
     worst = t["margins"]["band"]["worst"]
     assert s.band < t["band"] and worst <= t["band"] < worst + 0.005 + 1e-12
     assert t["ratio_max"] >= s.ratio_max
-    assert all(m["margin"] >= -1e-9 for m in t["margins"].values())
+    assert feasible(t["margins"])
+    assert study.relaxed.summary["settings"]["band"] == t["band"]
+
+
+def test_the_workflow_writes_every_file_of_the_design_and_the_relaxed_design(tmp_path, stiff_layout):
+    s = Settings(max_classes=1, min_run=1, grid_lo=20.0, grid_hi=30.0)
+    study = optimise_to_folder(stiff_layout[0], "convex", s, tmp_path, full_check=False)
+    for folder in (tmp_path, tmp_path / "relaxed"):
+        assert {p.name for p in folder.iterdir()} >= {"design.json", "summary.json", "pad_table.csv", "profiles.png"}
+    assert json.loads((tmp_path / "summary.json").read_text())["objective_value"] == study.summary["objective_value"]
+    assert json.loads((tmp_path / "relaxed" / "summary.json").read_text())["band"] == \
+        study.summary["tightest_feasible"]["band"]
 
 
 def test_optimise_cli_writes_a_design_usable_elsewhere(tmp_path, stiff_layout):
-    import json
-    import subprocess
-    import sys
-
     lay, _ = stiff_layout
     path = tmp_path / "stiff.toml"
     path.write_text(layout_to_toml(lay))
     out = tmp_path / "opt"
     res = subprocess.run([sys.executable, "-m", "padopt.cli", "optimise", str(path), "--method", "convex",
                           "--max-classes", "2", "--min-run", "1", "--out", str(out), "--quiet"],
-                         capture_output=True, text=True)
+                         capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stderr
+    assert res.stderr == ""  # --quiet: no progress line
     s = json.loads((out / "summary.json").read_text())
     for key in ("method", "objective", "feasible", "margins", "iterations", "evaluations", "wall_s",
                 "max_deviation_from_plain_pct", "classes_by_row", "classes_by_value", "full_check"):
@@ -114,99 +273,108 @@ def test_optimise_cli_writes_a_design_usable_elsewhere(tmp_path, stiff_layout):
     assert s["full_check"]["max_rel_difference_reduced_vs_full"] < 0.005
     assert (out / "pad_table.csv").exists() and (out / "profiles.png").exists()
     res = subprocess.run([sys.executable, "-m", "padopt.cli", "compare", str(out / "design.json"), "--layout",
-                          str(path), "--json"], capture_output=True, text=True)
+                          str(path), "--json"], capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stderr
 
 
 def test_bad_optimise_settings_exit_2(tmp_path):
-    import subprocess
-    import sys
-
     res = subprocess.run([sys.executable, "-m", "padopt.cli", "optimise", "plain", "--method", "convex",
-                          "--band", "-1", "--out", str(tmp_path)], capture_output=True, text=True)
+                          "--band", "-1", "--out", str(tmp_path)], capture_output=True, text=True, check=False)
     assert res.returncode == 2 and "--band" in res.stderr and "Traceback" not in res.stderr
 
 
-def test_range_search_never_worsens_and_keeps_runs_manufacturable(cn18_evaluator):
-    """The local search over class ranges and values starts from an exact segmentation of a perturbed
-    continuous design: it returns a penalised objective no worse than its start, every run of at least
-    min_run sleepers inside one plate kind, no two runs of a kind overlapping, values on the grid."""
-    from padopt.optimise.methods import penalised
-    from padopt.optimise.run import class_problem, default_moduli, discretise, search_runs
+def test_the_progress_callback_hears_every_stage(stiff_evaluator):
+    heard = []
+    optimise(stiff_evaluator, "convex", Settings(max_classes=2, min_run=1), full_check=False, progress=heard.append)
+    stages = ("continuous problem", "segmenting", "class values", "grid", "done")
+    assert all(any(stage in line for line in heard) for stage in stages)
 
-    ev = cn18_evaluator
-    lay = ev.layout
+
+# ---- the local search -------------------------------------------------------------------------------
+def _segmented(evaluator, settings, scale, seed=None):
+    """Runs and grid values of an exact segmentation of scaled (optionally randomly perturbed) default pads."""
+    lay = evaluator.layout
+    x_plates = default_moduli(lay)[design_plates(lay)] / SCALE * scale
+    if seed is not None:
+        x_plates = np.clip(x_plates * np.random.default_rng(seed).uniform(0.6, 1.0, len(x_plates)), 20, 200)
+    runs = tuple(discretise(lay, x_plates, settings.max_classes, settings.min_run))
+    return ClassValues(runs, np.round(np.array([r.value for r in runs]) / 2.0) * 2.0, {}, 0)
+
+
+def _assert_manufacturable(lay, runs, min_run):
+    plates, kinds = design_plates(lay), lay.plate_kinds()
+    for run in runs:
+        assert run.last_sleeper - run.first_sleeper + 1 >= min_run
+        assert {kinds[int(plates[c])] for c in run.columns} == {run.kind}
+        assert {lay.plates[int(plates[c])].sleeper for c in run.columns} == \
+            set(range(run.first_sleeper, run.last_sleeper + 1))
+    for i, a in enumerate(runs):
+        for b in runs[i + 1:]:
+            assert a.kind != b.kind or a.last_sleeper < b.first_sleeper or b.last_sleeper < a.first_sleeper
+
+
+def test_range_search_never_worsens_and_keeps_runs_manufacturable(cn18_evaluator):
+    """From an exact segmentation of a perturbed continuous design: a penalised objective no worse than the
+    start, every run of at least min_run sleepers inside one plate kind, no two runs of a kind
+    overlapping, values on the grid; the reported merit is the class problem's penalised objective."""
     s = Settings(max_classes=4, min_run=3)
-    plates = design_plates(lay)
-    rng = np.random.default_rng(1)
-    x_plates = np.clip(default_moduli(lay)[plates] / SCALE * rng.uniform(0.6, 1.0, len(plates)), 20, 200)
-    runs = discretise(lay, x_plates, plates, s.max_classes, s.min_run)
-    x0 = np.round(np.array([v for *_, v, _ in runs]) / 2.0) * 2.0
-    before = penalised(class_problem(ev, s, lay, plates, runs), x0)
-    new_runs, x = search_runs(ev, s, lay, plates, runs, x0, max_evaluations=150)
-    after = penalised(class_problem(ev, s, lay, plates, new_runs), x)
-    assert after <= before + 1e-12
-    kinds = lay.plate_kinds()
-    for kind, a, b, _, members in new_runs:
-        assert b - a + 1 >= s.min_run
-        assert {kinds[int(plates[c])] for c in members} == {kind}
-        assert {lay.plates[int(plates[c])].sleeper for c in members} == set(range(a, b + 1))
-    for i, (k1, a1, b1, *_) in enumerate(new_runs):
-        for k2, a2, b2, *_ in new_runs[i + 1:]:
-            assert k1 != k2 or b1 < a2 or b2 < a1
-    assert np.allclose(x, np.round(x / 2.0) * 2.0)
+    start = _segmented(cn18_evaluator, s, 1.0, seed=1)
+    before = class_problem(cn18_evaluator, s, start.runs).penalised(start.values)
+    found = search_runs(cn18_evaluator, s, start.runs, start.values, max_evaluations=150)
+    after = class_problem(cn18_evaluator, s, found.runs).penalised(found.values)
+    assert after <= before + 1e-12 and after == pytest.approx(found.merit, rel=1e-12)
+    _assert_manufacturable(cn18_evaluator.layout, found.runs, s.min_run)
+    assert np.allclose(found.values, np.round(found.values / 2.0) * 2.0)
+
+
+def test_a_free_run_is_placed_only_where_it_helps_and_otherwise_left_out(cn18_evaluator):
+    # Warm start with one unplaced class: at most one run more than given, never a worse penalised
+    # objective, and every returned run a real placed run (min_run sleepers, one kind).
+    s = Settings(max_classes=3, min_run=3)
+    start = _segmented(cn18_evaluator, replace(s, max_classes=2), 0.8)
+    before = class_problem(cn18_evaluator, s, start.runs).penalised(start.values)
+    found = search_runs(cn18_evaluator, s, start.runs, start.values, max_evaluations=200, free_runs=1)
+    assert len(start.runs) <= len(found.runs) <= len(start.runs) + 1 and len(found.values) == len(found.runs)
+    assert class_problem(cn18_evaluator, s, found.runs).penalised(found.values) <= before + 1e-12
+    _assert_manufacturable(cn18_evaluator.layout, found.runs, s.min_run)
 
 
 def test_merged_runs_spans_both_runs_and_frees_the_other():
-    from padopt.optimise.run import merged_runs
-    state = [[0, 2, 5], [0, 9, 12], [1, 0, 4]]
-    assert merged_runs(state, 0, 1) == [[0, 2, 12], [-1, 0, -1], [1, 0, 4]]
-    assert merged_runs(state, 1, 0) == [[-1, 0, -1], [0, 2, 12], [1, 0, 4]]
-    assert state == [[0, 2, 5], [0, 9, 12], [1, 0, 4]]  # the input is left alone
+    state = (Placement(0, 2, 5), Placement(0, 9, 12), Placement(1, 0, 4))
+    assert merged_runs(state, 0, 1) == (Placement(0, 2, 12), UNPLACED, Placement(1, 0, 4))
+    assert merged_runs(state, 1, 0) == (UNPLACED, Placement(0, 2, 12), Placement(1, 0, 4))
 
 
 def test_merged_runs_refuses_other_kinds_itself_and_covering_a_third_run():
-    from padopt.optimise.run import merged_runs
-    state = [[0, 2, 5], [0, 20, 24], [0, 9, 12], [1, 0, 4]]
+    state = (Placement(0, 2, 5), Placement(0, 20, 24), Placement(0, 9, 12), Placement(1, 0, 4))
     assert merged_runs(state, 0, 3) is None  # different plate kinds (sequences)
     assert merged_runs(state, 0, 0) is None
     assert merged_runs(state, 0, 1) is None  # 2..24 would cover run 2 (9..12)
-    assert merged_runs(state, 0, 2) == [[0, 2, 12], [0, 20, 24], [-1, 0, -1], [1, 0, 4]]
+    assert merged_runs(state, 0, 2) == (Placement(0, 2, 12), Placement(0, 20, 24), UNPLACED, Placement(1, 0, 4))
+
+
+# ---- relaxation and verification ------------------------------------------------------------------------
+def test_rounded_limits_are_the_next_steps_at_or_above_the_design_and_never_tighter(cn18_evaluator):
+    plates = design_plates(cn18_evaluator.layout)
+    x = cn18_evaluator.k0[plates] / SCALE
+    problem = Problem(cn18_evaluator, Settings(band=10.0, ratio_max=10.0))
+    m = problem.margins(problem.evaluate(x).K)
+    limits = rounded_limits(problem, x, Settings(band=0.01, ratio_max=1.01))
+    assert m["band"]["worst"] <= limits.band < m["band"]["worst"] + 0.005
+    assert round(limits.band / 0.005, 9) == round(limits.band / 0.005)
+    worst_ratio = max(m["variation"]["worst"], m["inner_to_stock"]["worst"])
+    assert worst_ratio <= limits.ratio_max < worst_ratio + 0.01
+    assert rounded_limits(problem, x, Settings(band=5.0, ratio_max=5.0)) == type(limits)(5.0, 5.0)
 
 
 def test_limits_the_full_model_misses_are_loosened_one_step_and_the_others_kept(cn18_evaluator):
     # The original cn18 design at a band 0.1 % tighter than its full-model max deviation: the full re-check
     # fails on the band only, so the band is loosened by one 0.5 % step and the (loose) ratio is kept.
-    from padopt.optimise.run import confirm_limits_with_full_model, full_recheck
-
-    ev = cn18_evaluator
-    plates = design_plates(ev.layout)
-    x = ev.k0[plates] / SCALE
+    plates = design_plates(cn18_evaluator.layout)
+    x = cn18_evaluator.k0[plates] / SCALE
     loose = Settings(band=10.0, ratio_max=10.0)
-    worst_full = full_recheck(Problem(ev, loose), x)["margins_full"]["band"]["worst"]
+    worst_full = verification(Problem(cn18_evaluator, loose), x).margins_full["band"]["worst"]
     tight = replace(loose, band=worst_full - 0.001)
-    check, confirmed, steps = confirm_limits_with_full_model(Problem(ev, tight), x, tight)
-    assert steps == 1 and check["feasible_full"]
-    assert confirmed.band == pytest.approx(tight.band + 0.005) and confirmed.ratio_max == loose.ratio_max
-
-
-def test_a_free_run_is_placed_only_where_it_helps_and_otherwise_left_out(cn18_evaluator):
-    # Warm start with one unplaced class: the search returns at most one run more than it was given, never a
-    # worse penalised objective, and every returned run is a real placed run (min_run sleepers, one kind).
-    from padopt.optimise.methods import penalised
-    from padopt.optimise.run import class_problem, default_moduli, discretise, search_runs
-
-    ev = cn18_evaluator
-    lay = ev.layout
-    s = Settings(max_classes=3, min_run=3)
-    plates = design_plates(lay)
-    x_plates = default_moduli(lay)[plates] / SCALE * 0.8
-    runs = discretise(lay, x_plates, plates, 2, s.min_run)
-    x0 = np.round(np.array([v for *_, v, _ in runs]) / 2.0) * 2.0
-    before = penalised(class_problem(ev, s, lay, plates, runs), x0)
-    new_runs, x = search_runs(ev, s, lay, plates, runs, x0, max_evaluations=200, free_runs=1)
-    assert len(runs) <= len(new_runs) <= len(runs) + 1 and len(x) == len(new_runs)
-    assert penalised(class_problem(ev, s, lay, plates, new_runs), x) <= before + 1e-12
-    kinds = lay.plate_kinds()
-    for kind, a, b, _, members in new_runs:
-        assert b - a + 1 >= s.min_run and {kinds[int(plates[c])] for c in members} == {kind}
+    confirmed = confirm_limits_with_full_model(Problem(cn18_evaluator, tight), x, tight)
+    assert confirmed.steps == 1 and confirmed.check.feasible_full
+    assert confirmed.settings.band == pytest.approx(tight.band + 0.005) and confirmed.settings.ratio_max == 10.0

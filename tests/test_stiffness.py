@@ -2,16 +2,20 @@
 
 Symbols: EI rail bending stiffness (N m2), k support modulus (N/m per m of track), beta = (k/4EI)^(1/4)
 (1/m), K track stiffness (N/m), c = 1/K compliance (m/N), k_j pad modulus of plate j (N/m per m)."""
+import csv
 from dataclasses import replace
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import padopt
 from padopt.errors import InputError
 from padopt.fe.reduced import ReducedModel
+from padopt.io.profile_csv import write_profile_csv
 from padopt.layout.model import BeamSection, Layout, Plate, Rail, RailSection, Route, RouteSegment, Sleeper
 
 
@@ -38,9 +42,11 @@ def test_long_plain_track_on_fixed_sleepers_matches_the_infinite_winkler_beam_wi
     assert np.max(np.abs(K[mid] / expected - 1)) < 0.01
 
 
-def one_support_layout(rail_pad=200e6, pad_modulus=100e6, plate_length=0.5, ballast=107e6, sleeper_length=2.6):
-    """One rail on three rigid sleepers, each with one plate under the rail at the sleeper's centre."""
-    steel = RailSection("R", 7.7e-3, 0.17, 3.2e-5, 5e-6, 2e-6, 0.4, 2.06e11, 0.3, 60.0)
+def rigid_rail_on_three_supports(rail_pad=200e6, pad_modulus=100e6, plate_length=0.5, ballast=107e6,
+                                 sleeper_length=2.6):
+    """One rail, 1.8 m long, numerically rigid (EI 2e12 N m2, no shear flexibility), on three rigid sleepers
+    0.6 m apart, each with one plate under the rail at the sleeper's centre."""
+    steel = RailSection("R", 7.7e-3, 0.17, 10.0, 5e-6, 2e-6, 1e6, 2.06e11, 0.3, 60.0)
     block = BeamSection("b", 100.0, 2.0, 3.65e10, 0.15, 2500.0)  # rigid in bending and shear
     sleepers = tuple(Sleeper(n, 0.6 * n, -sleeper_length / 2, sleeper_length / 2, "s", ballast) for n in (1, 2, 3))
     rail = Rail("r", "plain", "R", 0.3, 2.1, 0.0, 0.0, (1, 2, 3), (0.0, 0.0, 0.0), (True, True, True))
@@ -51,13 +57,16 @@ def one_support_layout(rail_pad=200e6, pad_modulus=100e6, plate_length=0.5, ball
                   (), {"main": route}, {})
 
 
-def test_one_rigid_support_is_the_series_of_rail_pad_plate_pad_and_ballast():
-    lay = one_support_layout()
-    m = ReducedModel(lay)
-    S = m.seat_stiffness(m.k0)[1]
-    expected = 1 / (1 / 200e6 + 1 / (100e6 * 0.5) + 1 / (107e6 * 2.6))
-    # 1e-5: what is left of the plate's and sleeper's own (large but finite) bending and shear flexibility
-    assert S[0, 0] == pytest.approx(expected, rel=1e-5)
+def test_a_rigid_rail_on_three_supports_is_a_rigid_beam_on_three_series_springs():
+    # Each support is the series S of rail pad, plate pad (modulus x length) and ballast (modulus x sleeper
+    # length). A rigid beam on three springs S at -a, 0, a under a load at e from the middle one deflects
+    # there by 1/(3S) + e^2/(2 a^2 S). 1e-5: what is left of the rail's, plates' and sleepers' own (large
+    # but finite) flexibility.
+    m = ReducedModel(rigid_rail_on_three_supports())
+    c = m.compliance(m.k0)
+    S = 1 / (1 / 200e6 + 1 / (100e6 * 0.5) + 1 / (107e6 * 2.6))
+    e = m.outputs.x - 1.2
+    assert np.abs(c / (1 / (3 * S) + e**2 / (2 * 0.6**2 * S)) - 1).max() < 1e-5
 
 
 def test_plain_track_gives_two_identical_rails():
@@ -76,8 +85,6 @@ def test_stiffness_matrix_is_symmetric_positive_definite():
 
 
 def test_uncondensed_and_condensed_models_agree(cn18_evaluator):
-    import scipy.sparse.linalg as spla
-
     m = cn18_evaluator.model
     K, _ = m.assemble_sparse()
     c = m.compliance(m.k0)
@@ -91,7 +98,7 @@ def test_uncondensed_and_condensed_models_agree(cn18_evaluator):
 def test_gradient_matches_central_differences_to_1e_5(cn18_evaluator):
     m = cn18_evaluator.model
     k = m.k0.copy()
-    c, g = m.compliance_gradient(k)
+    _, g = m.compliance_gradient(k)
     for j in (5, 150, 300, 420):
         h = 1e-4 * k[j]
         kp, km = k.copy(), k.copy()
@@ -101,16 +108,32 @@ def test_gradient_matches_central_differences_to_1e_5(cn18_evaluator):
         assert np.max(np.abs(g[:, j] - fd)) <= 1e-5 * np.max(np.abs(fd))
 
 
-def test_class_gradient_is_the_sum_over_the_class_plates():
-    import scipy.sparse as sp
+def test_adjoint_gradient_passes_the_taylor_test(cn18_evaluator):
+    # For a random direction dk in plate space, |K(k + h dk) - K(k)| falls as h and, with the adjoint
+    # gradient, |K(k + h dk) - K(k) - h dK dk| as h^2: observed orders 1 and 2 (within 0.02) over four
+    # halvings of h from a 1 % step (the gradient window's truncation, 2e-8, stays far below).
+    ev = cn18_evaluator
+    k = ev.k0
+    dk = k * np.random.default_rng(0).standard_normal(len(k))
+    K, dK = ev.evaluate_with_gradient(k)
+    steps = 1e-2 * 0.5 ** np.arange(5)
+    first, second = [], []
+    for h in steps:
+        change = ev.evaluate(k + h * dk) - K
+        first.append(np.linalg.norm(change))
+        second.append(np.linalg.norm(change - h * (dK @ dk)))
+    assert np.allclose(np.log2(np.divide(first[:-1], first[1:])), 1.0, atol=0.02)
+    assert np.allclose(np.log2(np.divide(second[:-1], second[1:])), 2.0, atol=0.02)
 
+
+def test_class_gradient_is_the_sum_over_the_class_plates():
     lay = padopt.plain_track(n_sleepers=30)
     n = len(lay.plates)
     cls = np.array([0 if p.sleeper < 15 else 1 for p in lay.plates])
     cmap = padopt.ClassMap(sp.csr_matrix((np.ones(n), (np.arange(n), cls)), shape=(n, 2)), np.zeros(n), ("a", "b"))
     ev = padopt.Evaluator(lay, class_map=cmap)
     x = np.array([90e6, 140e6])
-    K, dK = ev.evaluate_with_gradient(x)
+    _, dK = ev.evaluate_with_gradient(x)
     for j in range(2):
         h = 1e-4 * x[j]
         e = np.zeros(2)
@@ -172,9 +195,7 @@ def test_output_points_are_at_most_0_15_m_apart_and_include_every_sleeper(cn18_e
 
 
 def test_profile_csv_has_the_public_columns(tmp_path, cn18_evaluator):
-    import csv
-
-    path = cn18_evaluator.profile().to_csv(tmp_path / "p.csv")
+    path = write_profile_csv(cn18_evaluator.profile(), tmp_path / "p.csv")
     with path.open() as f:
         rows = list(csv.DictReader(f))
     assert list(rows[0]) == ["route", "rail", "x_m", "stiffness_kN_per_mm"]

@@ -6,40 +6,50 @@ sleeper (the plain profile repeats every pitch), so a plain track deviates 0 % f
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
 from padopt.design.model import Design, design_plates, load_design, plate_classes, plate_moduli
+from padopt.fe.evaluator import Evaluator
 from padopt.fe.profile import SIDES, Profile
 from padopt.layout.model import Layout
+from padopt.layout.plain import plain_track
+
+
+@dataclass(frozen=True)
+class PlainBay:
+    """Plain-track stiffness over one bay: K (N/m) at distance d (m) from the nearest sleeper, d ascending."""
+
+    distance: np.ndarray
+    stiffness: np.ndarray
 
 
 @lru_cache(maxsize=4)
-def _plain_bay(plate_length: float, pitch: float) -> tuple[np.ndarray, np.ndarray]:
-    from padopt.api import evaluate
-    from padopt.layout.plain import plain_track
-
+def _plain_bay(plate_length: float, pitch: float) -> PlainBay:
+    """The bay around the middle sleeper of a 60-sleeper plain track (its ends are 18 m away)."""
     lay = plain_track(n_sleepers=60, pitch=pitch, plate_length=plate_length)
-    prof = evaluate(lay)
-    p = prof.routes["main"]["stock"]
+    ev = Evaluator(lay)
+    p = ev.profile(plate_moduli(None, lay)).routes["main"]["stock"]
     mid = lay.sleepers[30].x
     sel = (p.x >= mid - pitch / 2 - 1e-9) & (p.x <= mid + pitch / 2 + 1e-9)
-    return np.abs(p.x[sel] - mid), p.stiffness[sel]
+    d, k = np.abs(p.x[sel] - mid), p.stiffness[sel]
+    order = np.argsort(d)
+    return PlainBay(d[order], k[order])
 
 
 def plain_stiffness_at(layout: Layout, x: np.ndarray) -> np.ndarray:
     """Plain-track stiffness (N/m) for the points x (m) of `layout`: same sleepers, ballast and pitch,
     the ordinary 50 kN/mm fastener, phase-matched to the nearest sleeper."""
     plate_length = float(layout.calibration.get("standard_plate_length_m", 0.40))
-    d_bay, k_bay = _plain_bay(plate_length, layout.pitch)
-    order = np.argsort(d_bay)
+    bay = _plain_bay(plate_length, layout.pitch)
     sx = np.array(sorted(s.x for s in layout.sleepers))
     x = np.asarray(x, float)
     nearest = sx[np.clip(np.searchsorted(sx, x), 1, len(sx) - 1) - 1]
     nxt = sx[np.clip(np.searchsorted(sx, x), 0, len(sx) - 1)]
     d = np.minimum(np.abs(x - nearest), np.abs(nxt - x))
-    return np.interp(d, d_bay[order], k_bay[order])
+    return np.interp(d, bay.distance, bay.stiffness)
 
 
 def profile_metrics(profile: Profile, layout: Layout) -> dict:
@@ -76,11 +86,10 @@ def class_counts(design: Design, layout: Layout) -> dict:
             "plates_per_class": counts, "pads_per_class": dict(counts), "default_plates": default_n}
 
 
-def design_metrics(layout: Layout, design, evaluator=None) -> dict:
-    """All metrics of `design` (name, file or Design) on `layout`."""
-    from padopt.api import evaluator as make_evaluator
-
-    ev = evaluator or make_evaluator(layout)
+def design_metrics(layout: Layout, design, evaluator: Evaluator | None = None) -> dict:
+    """All metrics of `design` (name, file or Design; None: the original design) on `layout`, evaluated
+    with `evaluator` (an Evaluator of `layout`; None: one is built)."""
+    ev = evaluator if evaluator is not None else Evaluator(layout)
     lay = ev.layout
     d = load_design(design) if design is not None else load_design("original")
     prof = ev.profile(plate_moduli(d, lay))

@@ -14,12 +14,17 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import tomli_w
 
 from padopt.errors import InputError
 from padopt.layout.model import ROLES, Layout
+from padopt.layout.ranges import DESIGN
+from padopt.layout.ranges import check as check_range
 
 MANUFACTURABLE = (20e6, 200e6)  # N/m per m: the default manufacturable range of plate pads
 BUILT_IN = ("original", "table2")
+HEAD_KEYS = ("name", "description", "default_pad_modulus_kN_per_mm_per_m", "default_plate_pad_kN_per_mm",
+             "manufacturable_min_kN_per_mm_per_m", "manufacturable_max_kN_per_mm_per_m", "notes")
 
 
 @dataclass(frozen=True)
@@ -87,94 +92,111 @@ def load_design(design: "str | Path | Design") -> Design:
     return parse_design(data, source=str(path))
 
 
-def _num(where, key, value, src, unit_factor=1e6):
+def _number(table: dict, where: str, pattern: str, base: str, src: str, default: float | None = None):
+    """The SI value of entry `base_<unit>` of `table` (unit and range: padopt.layout.ranges.DESIGN), or
+    `default` (in the file's unit) if the entry is absent; None if absent without a default."""
+    r = DESIGN[f"{pattern}.{base}"]
+    key = f"{base}_{r.unit}"
+    value = table.get(key, default)
+    if value is None:
+        return None
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise InputError(f"must be a number, got {value!r}", source=src, entry=f"{where}.{key}")
-    return float(value) * unit_factor
+    si = float(value) * r.factor
+    return si if r.contains(si) else check_range(DESIGN, f"{pattern}.{base}", si, given=value, source=src,
+                                                 entry=f"{where}.{key}")
 
 
-def _check_modulus(value: float, lo: float, hi: float, src: str, entry: str) -> None:
-    """A pad modulus (N/m per m) must be > 0 and inside the manufacturable range [lo, hi]."""
-    if value <= 0:
-        raise InputError(f"must be > 0, got {value / 1e6:g}", source=src, entry=entry)
+def _known_keys(table: dict, known, src: str, where: str = "") -> None:
+    for k in table:
+        if k not in known:
+            raise InputError("unknown key", source=src, entry=f"{where}.{k}" if where else k)
+
+
+def _in_manufacturable(value: float, lo: float, hi: float, src: str, entry: str) -> None:
+    """A pad modulus (N/m per m) must lie inside the manufacturable range [lo, hi]."""
     if not lo <= value <= hi:
         raise InputError(f"{value / 1e6:g} (kN/mm)/m is outside the manufacturable range {lo / 1e6:g}-{hi / 1e6:g}",
                          source=src, entry=entry)
 
 
-def parse_design(data: dict, source: str = "") -> Design:
-    src = source or "design"
+@dataclass(frozen=True)
+class _Head:
+    name: str
+    description: str
+    manufacturable: tuple[float, float]  # N/m per m
+    default_pad_modulus: float | None  # N/m per m
+    default_plate_pad: float | None  # N/m
+    notes: dict[str, str]
+
+
+def _head(data: dict, src: str) -> _Head:
     head = data.get("design")
     if not isinstance(head, dict):
         raise InputError("missing table 'design'", source=src, entry="design")
-    known_head = {"name", "description", "default_pad_modulus_kN_per_mm_per_m", "default_plate_pad_kN_per_mm",
-                  "manufacturable_min_kN_per_mm_per_m", "manufacturable_max_kN_per_mm_per_m", "notes"}
-    for k in head:
-        if k not in known_head:
-            raise InputError("unknown key", source=src, entry=f"design.{k}")
-    for k in data:
-        if k not in ("design", "classes", "assignments"):
-            raise InputError("unknown key", source=src, entry=k)
+    _known_keys(head, HEAD_KEYS, src, "design")
+    _known_keys(data, ("design", "classes", "assignments"), src)
     name = head.get("name")
     if not isinstance(name, str) or not name:
         raise InputError("must be a non-empty string", source=src, entry="design.name")
-    lo = _num("design", "manufacturable_min_kN_per_mm_per_m", head.get("manufacturable_min_kN_per_mm_per_m", 20), src)
-    hi = _num("design", "manufacturable_max_kN_per_mm_per_m", head.get("manufacturable_max_kN_per_mm_per_m", 200), src)
-    if not 0 < lo < hi:
+    lo = _number(head, "design", "design", "manufacturable_min", src, default=MANUFACTURABLE[0] / 1e6)
+    hi = _number(head, "design", "design", "manufacturable_max", src, default=MANUFACTURABLE[1] / 1e6)
+    if not lo < hi:
         raise InputError("manufacturable range must satisfy 0 < min < max", source=src, entry="design")
-    dm = head.get("default_pad_modulus_kN_per_mm_per_m")
-    dp = head.get("default_plate_pad_kN_per_mm")
-    if (dm is None) == (dp is None):
+    modulus = _number(head, "design", "design", "default_pad_modulus", src)
+    plate = _number(head, "design", "design", "default_plate_pad", src)
+    if (modulus is None) == (plate is None):
         raise InputError("give exactly one of default_pad_modulus_kN_per_mm_per_m and default_plate_pad_kN_per_mm",
                          source=src, entry="design")
-    default_modulus = _num("design", "default_pad_modulus_kN_per_mm_per_m", dm, src) if dm is not None else None
-    default_plate = _num("design", "default_plate_pad_kN_per_mm", dp, src) if dp is not None else None
-    if default_modulus is not None:
-        _check_modulus(default_modulus, lo, hi, src, "design.default_pad_modulus_kN_per_mm_per_m")
-    if default_plate is not None and default_plate <= 0:
-        raise InputError(f"must be > 0, got {default_plate / 1e6:g}", source=src,
-                         entry="design.default_plate_pad_kN_per_mm")
-    classes = []
-    seen = {}
+    if modulus is not None:
+        _in_manufacturable(modulus, lo, hi, src, "design.default_pad_modulus_kN_per_mm_per_m")
+    notes = head.get("notes", {})
+    return _Head(name, str(head.get("description", "")), (lo, hi), modulus, plate,
+                 dict(notes) if isinstance(notes, dict) else {})
+
+
+def _classes(data: dict, manufacturable: tuple[float, float], src: str) -> tuple[PadClass, ...]:
+    classes, seen = [], {}
     for i, c in enumerate(data.get("classes", [])):
         where = f"classes[{i}]"
         if not isinstance(c, dict):
             raise InputError("must be a table", source=src, entry=where)
-        for k in c:
-            if k not in ("id", "pad_modulus_kN_per_mm_per_m", "tolerance_pct"):
-                raise InputError("unknown key", source=src, entry=f"{where}.{k}")
+        _known_keys(c, ("id", "pad_modulus_kN_per_mm_per_m", "tolerance_pct"), src, where)
         cid = c.get("id")
         if not isinstance(cid, str) or not cid:
             raise InputError("must be a non-empty string", source=src, entry=f"{where}.id")
         if cid in seen:
-            raise InputError(f"duplicate class id '{cid}' (also classes[{seen[cid]}])", source=src,
-                             entry=f"{where}.id")
+            raise InputError(f"duplicate class id '{cid}' (also classes[{seen[cid]}])", source=src, entry=f"{where}.id")
         seen[cid] = i
-        if "pad_modulus_kN_per_mm_per_m" not in c:
+        k = _number(c, where, "classes[]", "pad_modulus", src)
+        if k is None:
             raise InputError("missing", source=src, entry=f"{where}.pad_modulus_kN_per_mm_per_m")
-        k = _num(where, "pad_modulus_kN_per_mm_per_m", c["pad_modulus_kN_per_mm_per_m"], src)
-        _check_modulus(k, lo, hi, src, f"{where}.pad_modulus_kN_per_mm_per_m")
-        tol = c.get("tolerance_pct")
-        if tol is not None:
-            tol = _num(where, "tolerance_pct", tol, src, 0.01)
-            if not 0 <= tol < 1:
-                raise InputError("must be between 0 and 100", source=src, entry=f"{where}.tolerance_pct")
-        classes.append(PadClass(cid, k, tol))
-    assignments = []
+        _in_manufacturable(k, *manufacturable, src, f"{where}.pad_modulus_kN_per_mm_per_m")
+        classes.append(PadClass(cid, k, _number(c, where, "classes[]", "tolerance", src)))
+    return tuple(classes)
+
+
+def _sleeper_pair(a: dict, where: str, src: str) -> tuple[int, int]:
+    sl = a.get("sleepers")
+    if (not isinstance(sl, list) or len(sl) != 2 or not all(isinstance(n, int) and not isinstance(n, bool)
+                                                            for n in sl) or sl[0] > sl[1]):
+        raise InputError(f"must be [first_sleeper, last_sleeper], got {sl!r}", source=src, entry=f"{where}.sleepers")
+    for n in sl:
+        check_range(DESIGN, "assignments[].sleepers", n, given=n, source=src, entry=f"{where}.sleepers")
+    return sl[0], sl[1]
+
+
+def _assignments(data: dict, class_ids: set[str], src: str) -> tuple[Assignment, ...]:
+    out = []
     for i, a in enumerate(data.get("assignments", [])):
         where = f"assignments[{i}]"
         if not isinstance(a, dict):
             raise InputError("must be a table", source=src, entry=where)
-        for k in a:
-            if k not in ("class", "sleepers", "kind"):
-                raise InputError("unknown key", source=src, entry=f"{where}.{k}")
+        _known_keys(a, ("class", "sleepers", "kind"), src, where)
         cid = a.get("class")
-        if cid not in seen:
+        if cid not in class_ids:
             raise InputError(f"unknown class '{cid}'", source=src, entry=f"{where}.class")
-        sl = a.get("sleepers")
-        if (not isinstance(sl, list) or len(sl) != 2 or not all(isinstance(n, int) and not isinstance(n, bool)
-                                                                for n in sl) or sl[0] > sl[1]):
-            raise InputError(f"must be [first_sleeper, last_sleeper], got {sl!r}", source=src, entry=f"{where}.sleepers")
+        first, last = _sleeper_pair(a, where, src)
         kind = a.get("kind")
         kinds = [kind] if isinstance(kind, str) else kind
         if not isinstance(kinds, list) or not kinds or not all(isinstance(k, str) for k in kinds):
@@ -183,12 +205,20 @@ def parse_design(data: dict, source: str = "") -> Design:
             if not known_kind(k):
                 raise InputError(f"unknown plate kind '{k}' (single, or rail roles joined by '+', e.g. "
                                  "stock+switch)", source=src, entry=f"{where}.kind")
-        assignments.append(Assignment(cid, sl[0], sl[1], tuple(kinds)))
-    notes = head.get("notes", {})
-    return Design(name=name, classes=tuple(classes), assignments=tuple(assignments),
-                  default_pad_modulus=default_modulus, default_plate_pad=default_plate,
-                  description=str(head.get("description", "")), manufacturable=(lo, hi),
-                  notes=dict(notes) if isinstance(notes, dict) else {}, source=source)
+        out.append(Assignment(cid, first, last, tuple(kinds)))
+    return tuple(out)
+
+
+def parse_design(data: dict, source: str = "") -> Design:
+    """A Design from the parsed TOML or JSON of a design file; InputError names the entry of the first
+    problem, every number checked against its declared range (padopt.layout.ranges.DESIGN)."""
+    src = source or "design"
+    head = _head(data, src)
+    classes = _classes(data, head.manufacturable, src)
+    assignments = _assignments(data, {c.id for c in classes}, src)
+    return Design(name=head.name, classes=classes, assignments=assignments,
+                  default_pad_modulus=head.default_pad_modulus, default_plate_pad=head.default_plate_pad,
+                  description=head.description, manufacturable=head.manufacturable, notes=head.notes, source=source)
 
 
 # ---- writing ----------------------------------------------------------------------------------------
@@ -215,8 +245,6 @@ def design_to_dict(design: Design) -> dict:
 
 def save_design(design: Design, path: "str | Path") -> Path:
     """Write JSON (.json) or TOML (anything else); load_design reads it back unchanged."""
-    import tomli_w
-
     path = Path(path)
     data = design_to_dict(design)
     if path.suffix.lower() == ".json":

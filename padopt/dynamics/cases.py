@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from padopt.design.model import load_design, plate_moduli
 from padopt.dynamics.track import (
     TrackDynamicsParameters,
     TrackModel,
@@ -18,7 +19,6 @@ from padopt.dynamics.track import (
     load_track_dynamics,
     plain_approach_moduli,
 )
-from padopt.errors import InputError
 from padopt.layout.load import load_layout
 from padopt.layout.model import Layout, Plate, Sleeper
 from padopt.layout.validate import validate_layout
@@ -71,45 +71,23 @@ def uniform_layout(layout: Layout, params: TrackDynamicsParameters | None = None
     return out
 
 
-def design_moduli(design, layout: Layout) -> np.ndarray:
-    """Plate pad moduli (N/m per m, plate order) of a design: None / "original" / "table2" / a file path,
-    through padopt.design.plate_moduli (or padopt.design.model.plate_moduli); the layout's own moduli if
-    neither is available and the design is None or "original"."""
-    try:
-        from padopt.design import plate_moduli
-    except ImportError:
-        try:
-            from padopt.design.model import plate_moduli
-        except ImportError:
-            plate_moduli = None
-    if plate_moduli is not None:
-        return np.asarray(plate_moduli(design, layout), float)
-    if design in (None, "original"):
-        return np.array([p.pad_modulus for p in layout.plates])
-    raise InputError(f"design {design!r} needs padopt.design.plate_moduli, which is not available")
-
-
-def case_name(design) -> str:
-    """Label of a case: 'uniform', 'original', 'table2', or for a design file the design's own name (its
-    file stem if the file cannot be read as a design)."""
-    if design is None:
-        return "original"
-    if isinstance(design, (str, Path)) and Path(str(design)).suffix:
-        try:
-            from padopt.design.model import load_design
-
-            return load_design(design).name
-        except (ValueError, OSError):
-            return Path(str(design)).stem
-    return str(design)
-
-
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Case:
-    """One run's track definition: name, the layout the design refers to, and the design."""
+    """One run's track: its name and the plate pad moduli of its design on the base layout (N/m per m, plate
+    order; None: the layout's own). The name 'uniform' is the stiffness-neglected case (moduli unused)."""
 
     name: str
-    design: object = None  # None / "original" / "table2" / path, ignored for 'uniform'
+    moduli: np.ndarray | None = None
+
+
+def design_case(design, layout: Layout) -> Case:
+    """The case of a design (None / "original" / "table2" / a design file) on `layout`, the design read once:
+    named 'original' for None, by the design's own name for a design file, else by the name given."""
+    if design is None:
+        return Case("original", plate_moduli(None, layout))
+    loaded = load_design(design)
+    is_file = isinstance(design, (str, Path)) and bool(Path(str(design)).suffix)
+    return Case(loaded.name if is_file else str(design), plate_moduli(loaded, layout))
 
 
 def case_track(case: Case, layout: str | Path | Layout = "cn18", route: str = "main",
@@ -119,7 +97,6 @@ def case_track(case: Case, layout: str | Path | Layout = "cn18", route: str = "m
     base = load_layout(layout)
     extended = extend_layout(base, params.approach_length_m, route)
     if case.name == UNIFORM:
-        uni = uniform_layout(extended, params)
-        return build_track(uni, None, params)
-    k = design_moduli(case.design, base)
-    return build_track(extended, plain_approach_moduli(k, extended, len(base.plates)), params)
+        return build_track(uniform_layout(extended, params), None, params)
+    moduli = plate_moduli(None, base) if case.moduli is None else case.moduli
+    return build_track(extended, plain_approach_moduli(moduli, extended, len(base.plates)), params)

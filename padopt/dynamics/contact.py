@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba import njit
 from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
@@ -41,7 +42,9 @@ __all__ = [
     "TurnoutRailGeometry",
     "effective_modulus",
     "empirical_hertz_constant_cn",
+    "hertz_approach",
     "hertz_constant",
+    "hertz_contact",
     "hertz_ellipse",
     "hertz_force",
     "hertz_force_and_stiffness",
@@ -181,34 +184,47 @@ def empirical_hertz_constant_cn(wheel_radius_m: float, tread: str = "conical") -
     return G ** -1.5
 
 
-def _as_out(x: np.ndarray, scalar: bool):
-    return float(x) if scalar else x
+@njit(cache=True, inline="always")
+def hertz_contact(delta: float, C_H: float) -> tuple[float, float]:
+    """(P, dP/d delta) of one compression-only Hertz contact: P = C_H delta^1.5 (N) and 1.5 C_H delta^0.5
+    (N/m) at the approach delta (m), both 0 for delta <= 0; C_H in N/m^1.5. The one implementation of the
+    Hertz law: the vectorised helpers below, the statics and the numba time loop all call it."""
+    d = 0.0 if delta <= 0.0 else delta  # a nan approach stays nan, as in numpy
+    sq = math.sqrt(d)
+    return C_H * d * sq, 1.5 * C_H * sq
 
 
-def hertz_force(delta, C_H: float):
-    """Compression-only Hertz force C_H * delta^1.5 (0 for delta <= 0). Vectorised."""
-    d = np.asarray(delta, dtype=float)
-    dp = np.maximum(d, 0.0)
-    out = C_H * dp * np.sqrt(dp)
-    return _as_out(out, np.ndim(delta) == 0)
+@njit(cache=True)
+def hertz_approach(force: float, C_H: float) -> float:
+    """The approach delta = (P / C_H)^(2/3) (m) that carries the force P > 0 (N): the inverse Hertz law."""
+    return (force / C_H) ** (2.0 / 3.0)
 
 
-def hertz_stiffness(delta, C_H: float):
-    """dP/d(delta) = 1.5 C_H sqrt(delta) for delta > 0, else 0. Vectorised."""
-    d = np.asarray(delta, dtype=float)
-    out = 1.5 * C_H * np.sqrt(np.maximum(d, 0.0))
-    return _as_out(out, np.ndim(delta) == 0)
+@njit(cache=True)
+def _hertz_each(delta, C_H, force, stiffness):
+    for i in range(delta.shape[0]):
+        force[i], stiffness[i] = hertz_contact(delta[i], C_H[i])
 
 
-def hertz_force_and_stiffness(delta, C_H: float):
-    """(P, dP/d delta) in one call, for Newton / implicit integrators. Vectorised."""
-    d = np.asarray(delta, dtype=float)
-    dp = np.maximum(d, 0.0)
-    sq = np.sqrt(dp)
-    P = C_H * dp * sq
-    k = 1.5 * C_H * sq
-    scalar = np.ndim(delta) == 0
-    return _as_out(P, scalar), _as_out(k, scalar)
+def hertz_force_and_stiffness(delta, C_H):
+    """(P, dP/d delta) in one call, for Newton / implicit integrators: hertz_contact element by element.
+    Vectorised over delta (m) and C_H (N/m^1.5, a scalar or broadcastable); a scalar in gives floats out."""
+    d, C = np.broadcast_arrays(np.asarray(delta, dtype=float), np.asarray(C_H, dtype=float))
+    force, stiffness = np.empty(d.size), np.empty(d.size)
+    _hertz_each(np.ascontiguousarray(d).ravel(), np.ascontiguousarray(C).ravel(), force, stiffness)
+    if np.ndim(delta) == 0:
+        return float(force[0]), float(stiffness[0])
+    return force.reshape(d.shape), stiffness.reshape(d.shape)
+
+
+def hertz_force(delta, C_H):
+    """Compression-only Hertz force C_H * delta^1.5 (N; 0 for delta <= 0) at the approach delta (m)."""
+    return hertz_force_and_stiffness(delta, C_H)[0]
+
+
+def hertz_stiffness(delta, C_H):
+    """dP/d(delta) = 1.5 C_H sqrt(delta) (N/m) for delta > 0, else 0."""
+    return hertz_force_and_stiffness(delta, C_H)[1]
 
 
 def static_load_sharing(total_load_n: float, offsets_m, C_H, *, tol: float = 1e-14,
@@ -237,10 +253,9 @@ def static_load_sharing(total_load_n: float, offsets_m, C_H, *, tol: float = 1e-
     z = hp[i0] + (total_load_n / Cp[i0]) ** (2.0 / 3.0)
     scale = (total_load_n / Cp[i0]) ** (2.0 / 3.0)
     for _ in range(max_iter):
-        d = np.maximum(z - hp, 0.0)
-        sq = np.sqrt(d)
-        f = np.sum(Cp * d * sq) - total_load_n
-        df = np.sum(1.5 * Cp * sq)
+        force, stiffness = hertz_force_and_stiffness(z - hp, Cp)
+        f = np.sum(force) - total_load_n
+        df = np.sum(stiffness)
         step = f / df
         z_new = z - step
         if abs(z_new - z) <= tol * scale:
@@ -248,8 +263,7 @@ def static_load_sharing(total_load_n: float, offsets_m, C_H, *, tol: float = 1e-
             break
         z = z_new
     forces = np.zeros_like(h)
-    dp = np.maximum(z - hp, 0.0)
-    forces[present] = Cp * dp * np.sqrt(dp)
+    forces[present] = hertz_force(z - hp, Cp)
     return float(z), forces
 
 

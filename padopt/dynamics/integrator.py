@@ -16,7 +16,8 @@ import scipy.linalg
 import scipy.sparse as sp
 from numba import njit
 
-from padopt.fe.banded import ldl_banded
+from padopt.fe.banded import band_solve, ldl_banded, selected_inverse
+from padopt.fe.condense import SingularChain, condense
 
 # Kernels whose sums may be reassociated (SIMD) and fused: results change at round-off level only.
 FAST = {"reassoc", "contract"}
@@ -76,7 +77,8 @@ class Newmark:
     With x = a0 u_n + a2 v_n + a_n and y = a1 u_n + v_n the step is
         (K + a0 M + a1 C) u_{n+1} = f_{n+1} + M x + C y,
         a_{n+1} = a0 (u_{n+1} - u_n) - a2 v_n - a_n,   v_{n+1} = v_n + dt/2 (a_n + a_{n+1}).
-    Period elongation of an undamped mode: T_num/T = omega dt / (2 atan(omega dt / 2))."""
+    Period elongation of an undamped mode: T_num/T = omega dt / (2 atan(omega dt / 2)) (tests/test_dynamics.py
+    checks the time loop's kernels against it)."""
 
     dt: float
 
@@ -91,49 +93,6 @@ class Newmark:
     @property
     def a2(self) -> float:
         return 4.0 / self.dt
-
-    def history(self, u, v, a):
-        """(x, y): the vectors multiplying M and C in the right-hand side."""
-        return self.a0 * u + self.a2 * v + a, self.a1 * u + v
-
-    def update(self, u_old, v_old, a_old, u_new):
-        """(v_new, a_new) from the new displacement."""
-        a_new = self.a0 * (u_new - u_old) - self.a2 * v_old - a_old
-        return v_old + 0.5 * self.dt * (a_old + a_new), a_new
-
-
-def numerical_period_ratio(omega: float, dt: float) -> float:
-    """T_numerical / T_exact of the average-acceleration scheme for an undamped mode omega (rad/s)."""
-    h = 0.5 * omega * dt
-    return h / np.arctan(h)
-
-
-def integrate_linear(M, C, K, force, u0, v0, dt: float, n_steps: int):
-    """Newmark average acceleration of M u'' + C u' + K u = force(t) (dense or sparse matrices).
-
-    force(t) -> (n,) N. Returns (t, u, v, a) with arrays (n_steps + 1, n). For tests and small systems;
-    the track uses the condensed solver below."""
-    import scipy.sparse.linalg as spla
-
-    nm = Newmark(dt)
-    sparse = sp.issparse(K)
-    A = (K + nm.a0 * M + nm.a1 * C)
-    if sparse:
-        solve = spla.splu(sp.csc_matrix(A)).solve
-    else:
-        inverse = np.linalg.inv(A)
-        solve = inverse.__matmul__
-    u, v = np.asarray(u0, float).copy(), np.asarray(v0, float).copy()
-    a = np.linalg.solve(M.toarray() if sparse else M, force(0.0) - C @ v - K @ u)
-    out = np.zeros((3, n_steps + 1, len(u)))
-    out[:, 0] = u, v, a
-    for i in range(1, n_steps + 1):
-        x, y = nm.history(u, v, a)
-        u_new = solve(force(i * dt) + M @ x + C @ y)
-        v, a = nm.update(u, v, a, u_new)
-        u = u_new
-        out[:, i] = u, v, a
-    return np.arange(n_steps + 1) * dt, out[0], out[1], out[2]
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -163,12 +122,6 @@ class Partitioned:
     @property
     def n_chain(self) -> int:
         return self.chains.shape[0]
-
-    def matvec(self, x: np.ndarray) -> np.ndarray:
-        """A @ x for the full vector x (n_r + n_s,)."""
-        out = np.zeros_like(x)
-        _partitioned_matvec(self.rail, self.chains, self.row, self.dof, self.value, x, out)
-        return out
 
 
 def partition(A: sp.spmatrix, n_rail: int, chain_starts: np.ndarray) -> Partitioned:
@@ -207,8 +160,9 @@ def partition(A: sp.spmatrix, n_rail: int, chain_starts: np.ndarray) -> Partitio
 @dataclass(frozen=True, eq=False)
 class CondensedSolver:
     """Factor of a Partitioned SPD matrix: chains factored (LDL^T), condensed onto the rail (Schur
-    complement), rail band factored. solve() is exact (a direct method, no approximation). The factors are
-    stored like the bands of Partitioned: factor[i, 0] = D_i, factor[i, d] = L[i + d, i]."""
+    complement, padopt.fe.condense), rail band factored. solve() is exact (a direct method, no
+    approximation). The factors are stored like the bands of Partitioned: factor[i, 0] = D_i,
+    factor[i, d] = L[i + d, i]."""
 
     part: Partitioned
     rail_factor: np.ndarray
@@ -219,20 +173,15 @@ class CondensedSolver:
 
     @classmethod
     def factor(cls, part: Partitioned) -> CondensedSolver:
-        chain = np.ascontiguousarray(part.chains.T)
-        info = ldl_banded(chain)
-        if info < 0:
-            raise ValueError(f"sleeper chain matrix not positive definite at chain DOF {-1 - info}")
-        width = int(np.diff(part.starts).max(initial=1))
-        X = np.zeros((len(part.row), width))
-        x_start = np.zeros(len(part.row), np.int64)
-        x_len = np.zeros(len(part.row), np.int64)
-        rail = np.ascontiguousarray(part.rail.T)
-        _condense(chain, part.starts, part.ptr, part.row, part.dof, part.value, rail, X, x_start, x_len)
-        info = ldl_banded(rail)
+        try:
+            cond = condense(part.chains.copy(), part.starts, part.ptr, part.row, part.dof, part.value,
+                            part.rail.copy())
+        except SingularChain as e:
+            raise ValueError(f"sleeper chain matrix not positive definite at chain DOF {e.dof}") from None
+        info = ldl_banded(cond.rail)
         if info < 0:
             raise ValueError(f"condensed rail matrix not positive definite at rail DOF {-1 - info}")
-        return cls(part, np.ascontiguousarray(rail.T), np.ascontiguousarray(chain.T), X, x_start, x_len)
+        return cls(part, cond.rail, cond.chain_factor, cond.X, cond.x_start, cond.x_len)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """x = A^-1 b for a full vector b (n_r + n_s,)."""
@@ -247,10 +196,6 @@ class CondensedSolver:
         chain_back(y, self.X, self.x_start, self.x_len, p.dof, ur)
         out[nr:] = y
         return out
-
-    def rail_inverse_band(self, width: int) -> np.ndarray:
-        """Band zb[d, i] = Z[i + d, i] of Z = (condensed rail matrix)^-1 = (A^-1)_rr, half-width `width`."""
-        return band_of_inverse(np.ascontiguousarray(self.rail_factor.T), width)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -379,9 +324,10 @@ def _reduce_chains(Kp, Mp, Cp, f_cut_Hz):
 
 @dataclass(frozen=True, eq=False)
 class BlockSolver:
-    """Factor of the reduced track's effective matrix A = K + a0 M + a1 C (a0 = a1 = 0: statics): dense
-    chain blocks inverted and condensed onto the rail band, whose LDL^T factor is kept (rail_factor[i, 0] =
-    D_i, rail_factor[i, d] = L[i + d, i]). Vectors are [rail DOFs, reduced chain DOFs]."""
+    """Factor of the reduced track's effective matrix A = K + a0 M + a1 C (a0 = a1 = 0: statics): the
+    dense chain blocks condensed onto the rail band (padopt.fe.condense), whose LDL^T factor is kept
+    (rail_factor[i, 0] = D_i, rail_factor[i, d] = L[i + d, i]), and the blocks' dense inverses for the
+    time loop's forward pass (blocks_forward). Vectors are [rail DOFs, reduced chain DOFs]."""
 
     chains: ChainBlocks
     rail_factor: np.ndarray
@@ -399,20 +345,17 @@ class BlockSolver:
         value = ch.k_value + a1 * ch.c_value
         if np.any(np.diff(ch.row) < 0):
             raise ValueError("couplings must be sorted by chain")
-        width = int(np.diff(ch.off).max(initial=1))
-        X = np.zeros((len(ch.row), width))
-        x_start = np.zeros(len(ch.row), np.int64)
-        x_len = np.zeros(len(ch.row), np.int64)
-        inv = np.zeros_like(blocks)
-        rail = np.ascontiguousarray(rail_band.T)
         cptr = np.searchsorted(ch.row, ch.off).astype(np.int64)
-        status = _block_condense(blocks, ch.off, ch.ptr, cptr, ch.row, ch.dof, value, rail, inv, X, x_start, x_len)
-        if status >= 0:
-            raise ValueError(f"sleeper chain {status} is singular")
-        info = ldl_banded(rail)
+        try:
+            cond = condense(_band_of_blocks(blocks, ch.off, ch.ptr), ch.off, cptr, ch.row, ch.dof, value,
+                            np.array(rail_band, float))
+        except SingularChain as e:
+            raise ValueError(f"sleeper chain {e.chain} is singular") from None
+        info = ldl_banded(cond.rail)
         if info < 0:
             raise ValueError(f"condensed rail matrix not positive definite at rail DOF {-1 - info}")
-        return cls(chains, np.ascontiguousarray(rail.T), inv, value, X, x_start, x_len)
+        return cls(chains, cond.rail, _block_inverses(blocks, ch.off, ch.ptr), value, cond.X, cond.x_start,
+                   cond.x_len)
 
     @property
     def n_rail(self) -> int:
@@ -430,37 +373,37 @@ class BlockSolver:
         return np.concatenate([ur, y])
 
     def rail_inverse_band(self, width: int) -> np.ndarray:
-        """Band zb[d, i] = Z[i + d, i] of Z = (A^-1)_rr, half-width max(width, p)."""
-        return band_of_inverse(np.ascontiguousarray(self.rail_factor.T), width)
+        """Band zb[d, i] = Z[i + d, i] of Z = (A^-1)_rr, half-width max(width, p) (selected inversion,
+        padopt.fe.banded; offset-major here, as the time loop reads it)."""
+        return np.ascontiguousarray(selected_inverse(self.rail_factor, width).T)
 
 
 @njit(cache=True)
-def _block_condense(blocks, off, ptr, cptr, row, dof, value, rail, inv, X, x_start, x_len):
-    """Invert each chain block and add -A_rk A_kk^-1 A_kr into the rail band (layout rail[d, i]).
-    Returns -1, or the index of a singular chain."""
+def _band_of_blocks(blocks, off, ptr):
+    """The dense symmetric blocks (flat like ChainBlocks.K; block k spans off[k]..off[k+1]) as one
+    block-diagonal band bt[i, d] = A[i + d, i] of half-width (largest block - 1)."""
     nk = off.shape[0] - 1
+    width = 1
     for k in range(nk):
-        lo, hi = off[k], off[k + 1]
-        m = hi - lo
-        a = blocks[ptr[k]:ptr[k + 1]].reshape((m, m))
-        for i in range(m):
-            if not a[i, i] > 0.0:
-                return k
-        ai = np.linalg.inv(a)
-        inv[ptr[k]:ptr[k + 1]] = ai.ravel()
-        c0, c1 = cptr[k], cptr[k + 1]
-        for c in range(c0, c1):
-            x_start[c] = lo
-            x_len[c] = m
-            r = row[c] - lo
-            for i in range(m):
-                X[c, i] = ai[i, r] * value[c]
-        for c in range(c0, c1):
-            for e in range(c0, c1):
-                da, db = dof[c], dof[e]
-                if da >= db:
-                    rail[da - db, db] -= value[c] * X[e, row[c] - lo]
-    return -1
+        width = max(width, off[k + 1] - off[k])
+    bt = np.zeros((off[nk], width))
+    for k in range(nk):
+        lo = off[k]
+        m = off[k + 1] - lo
+        for j in range(m):
+            for i in range(j, m):
+                bt[lo + j, i - j] = blocks[ptr[k] + i * m + j]
+    return bt
+
+
+@njit(cache=True)
+def _block_inverses(blocks, off, ptr):
+    """Dense inverses of the blocks, flat like the blocks."""
+    inv = np.empty_like(blocks)
+    for k in range(off.shape[0] - 1):
+        m = off[k + 1] - off[k]
+        inv[ptr[k]:ptr[k + 1]] = np.linalg.inv(blocks[ptr[k]:ptr[k + 1]].reshape((m, m))).ravel()
+    return inv
 
 
 @njit(cache=True, fastmath=FAST)
@@ -498,137 +441,17 @@ def blocks_matvec2(B1, x1, B2, x2, off, ptr, out):
 
 
 @njit(cache=True)
-def band_of_inverse(ab, width):
-    """Band zb[d, i] = Z[i + d, i], d <= max(width, p), of Z = A^-1 from the LDL^T factor ab (selected
-    inversion, Takahashi et al. 1973): Z[j, i] = -sum_k L[i+k, i] Z[j, i+k] (j > i) and
-    Z[i, i] = 1/D_i - sum_k L[i+k, i] Z[i+k, i]; entries inside the band need only entries inside it."""
-    p = ab.shape[0] - 1
-    n = ab.shape[1]
-    w = max(width, p)
-    zb = np.zeros((w + 1, n))
-    for i in range(n - 1, -1, -1):
-        kmax = min(p, n - 1 - i)
-        dmax = min(w, n - 1 - i)
-        for d in range(dmax, 0, -1):
-            j = i + d
-            s = 0.0
-            for k in range(1, kmax + 1):
-                lv = ab[k, i]
-                if lv != 0.0:
-                    q = i + k
-                    if j >= q:
-                        if j - q <= w:
-                            s += lv * zb[j - q, q]
-                    else:
-                        s += lv * zb[q - j, j]
-            zb[d, i] = -s
-        s = 0.0
-        for k in range(1, kmax + 1):
-            s += ab[k, i] * zb[k, i]
-        zb[0, i] = 1.0 / ab[0, i] - s
-    return zb
-
-
-@njit(cache=True)
-def _band_solve_range(ab, lo, hi, b):
-    """Solve the diagonal block lo..hi-1 of a factored block-diagonal band for b (hi - lo, m) in place."""
-    p = ab.shape[0] - 1
-    m = b.shape[1]
-    for j in range(lo, hi):
-        lim = min(p, hi - 1 - j)
-        for i in range(1, lim + 1):
-            lv = ab[i, j]
-            if lv != 0.0:
-                for c in range(m):
-                    b[j + i - lo, c] -= lv * b[j - lo, c]
-    for j in range(lo, hi):
-        dj = ab[0, j]
-        for c in range(m):
-            b[j - lo, c] /= dj
-    for j in range(hi - 1, lo - 1, -1):
-        lim = min(p, hi - 1 - j)
-        for i in range(1, lim + 1):
-            lv = ab[i, j]
-            if lv != 0.0:
-                for c in range(m):
-                    b[j - lo, c] -= lv * b[j + i - lo, c]
-
-
-@njit(cache=True)
-def _condense(chain, starts, ptr, row, dof, value, rail, X, x_start, x_len):
-    """Per chain k: X_c = A_kk^-1 e_row(c) value(c) for its couplings c; rail -= A_rk A_kk^-1 A_kr."""
-    nk = starts.shape[0] - 1
-    for k in range(nk):
-        lo, hi = starts[k], starts[k + 1]
-        c0, c1 = ptr[k], ptr[k + 1]
-        m = c1 - c0
-        if m == 0:
-            continue
-        rhs = np.zeros((hi - lo, m))
-        for a in range(m):
-            rhs[row[c0 + a] - lo, a] = value[c0 + a]
-        _band_solve_range(chain, lo, hi, rhs)
-        for a in range(m):
-            x_start[c0 + a] = lo
-            x_len[c0 + a] = hi - lo
-            for i in range(hi - lo):
-                X[c0 + a, i] = rhs[i, a]
-        for a in range(m):
-            da = dof[c0 + a]
-            for b in range(m):
-                db = dof[c0 + b]
-                if da >= db:
-                    rail[da - db, db] -= value[c0 + a] * rhs[row[c0 + a] - lo, b]
-
-
-@njit(cache=True, fastmath=FAST)
-def band_solve(f, x, start):
-    """Solve (L D L^T) x = b in place for a vector, factor f[i, 0] = D_i, f[i, d] = L[i + d, i]; b is zero
-    before index `start` (skipped)."""
-    n, w = f.shape
-    p = w - 1
-    for j in range(start, n):
-        xj = x[j]
-        if xj != 0.0:
-            lim = min(p, n - 1 - j)
-            for i in range(1, lim + 1):
-                x[j + i] -= f[j, i] * xj
-    for j in range(start, n):
-        x[j] /= f[j, 0]
-    for j in range(n - 1, -1, -1):
-        lim = min(p, n - 1 - j)
-        s = x[j]
-        for i in range(1, lim + 1):
-            s -= f[j, i] * x[j + i]
-        x[j] = s
-
-
-@njit(cache=True)
 def band_solve_window(f, x, lo, hi, margin, tol):
     """band_solve for a vector b that is zero outside lo..hi-1, with the solution computed on
     lo - margin .. hi + margin only (zero outside). Returns the largest |x| at the window's edges relative
     to max |x|: the truncation error bound of the decaying solution (0 if the window covers everything).
     If it exceeds tol, the full solve is done instead and 0 is returned."""
     n, w = f.shape
-    p = w - 1
     a = max(0, lo - margin)
     b = min(n, hi + margin)
     y = x[a:b].copy()
     m = b - a
-    for j in range(lo - a, m):
-        yj = y[j]
-        if yj != 0.0:
-            lim = min(p, m - 1 - j)
-            for i in range(1, lim + 1):
-                y[j + i] -= f[a + j, i] * yj
-    for j in range(lo - a, m):
-        y[j] /= f[a + j, 0]
-    for j in range(m - 1, -1, -1):
-        lim = min(p, m - 1 - j)
-        s = y[j]
-        for i in range(1, lim + 1):
-            s -= f[a + j, i] * y[j + i]
-        y[j] = s
+    band_solve(f[a:b], y, lo - a)
     big = 0.0
     for j in range(m):
         big = max(big, abs(y[j]))
@@ -672,21 +495,6 @@ def chain_back(y, X, x_start, x_len, dof, u_rail):
 
 
 @njit(cache=True, fastmath=FAST)
-def sym_band_matvec(bt, x, out):
-    """out += A x for a symmetric band stored bt[i, d] = A[i + d, i] (vectors)."""
-    n, w = bt.shape
-    for i in range(n):
-        xi = x[i]
-        acc = bt[i, 0] * xi
-        lim = min(w - 1, n - 1 - i)
-        for d in range(1, lim + 1):
-            a = bt[i, d]
-            out[i + d] += a * xi
-            acc += a * x[i + d]
-        out[i] += acc
-
-
-@njit(cache=True, fastmath=FAST)
 def sym_band_matvec2(bt1, x1, bt2, x2, out):
     """out += A1 x1 + A2 x2 for two symmetric bands of the same width (one pass)."""
     n, w = bt1.shape
@@ -708,14 +516,3 @@ def widen(bt: np.ndarray, width: int) -> np.ndarray:
     out = np.zeros((bt.shape[0], width))
     out[:, :bt.shape[1]] = bt
     return out
-
-
-@njit(cache=True)
-def _partitioned_matvec(rail, chains, row, dof, value, x, out):
-    """out += A x for a Partitioned matrix given by its arrays (x, out full vectors)."""
-    nr = rail.shape[0]
-    sym_band_matvec(rail, x[:nr], out[:nr])
-    sym_band_matvec(chains, x[nr:], out[nr:])
-    for c in range(row.shape[0]):
-        out[dof[c]] += value[c] * x[nr + row[c]]
-        out[nr + row[c]] += value[c] * x[dof[c]]

@@ -14,6 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from padopt.errors import InputError
+from padopt.fe.assembly import Coo, beam_element_dofs, element_entries, spring_entries
 from padopt.fe.elements import winkler_foundation
 from padopt.fe.reduced import DOF_PLATE_W, DOF_RAIL_W, DOF_SLEEPER_W, ReducedModel
 from padopt.layout.model import Layout, Plate, Rail, RouteSegment
@@ -232,37 +233,6 @@ def rail_elements(model: ReducedModel) -> list[RailElements]:
 # ----------------------------------------------------------------------------------------------------------
 # Mass and damping in the static model's DOF numbering
 # ----------------------------------------------------------------------------------------------------------
-class _Coo:
-    """Accumulates (row, col, value) triplets of symmetric element matrices."""
-
-    def __init__(self):
-        self.r, self.c, self.v = [], [], []
-
-    def add_elements(self, dofs: np.ndarray, mats: np.ndarray) -> None:
-        """dofs (n, k) global DOFs, mats (n, k, k) element matrices."""
-        k = dofs.shape[1]
-        self.r.append(np.repeat(dofs, k, axis=1).ravel())
-        self.c.append(np.tile(dofs, (1, k)).ravel())
-        self.v.append(mats.reshape(len(dofs), -1).ravel())
-
-    def add_spring(self, a: np.ndarray, b: np.ndarray, value: np.ndarray) -> None:
-        """Two-node springs (or dampers) between DOFs a and b (arrays)."""
-        self.r += [a, b, a, b]
-        self.c += [a, b, b, a]
-        self.v += [value, value, -value, -value]
-
-    def csr(self, n: int) -> sp.csr_matrix:
-        if not self.r:
-            return sp.csr_matrix((n, n))
-        return sp.csr_matrix((np.concatenate(self.v), (np.concatenate(self.r), np.concatenate(self.c))),
-                             shape=(n, n))
-
-
-def _beam_element_dofs(nodes_dof: np.ndarray) -> np.ndarray:
-    """(n-1, 4) element DOFs (w1, t1, w2, t2) of a beam whose node w-DOFs are nodes_dof."""
-    return np.stack([nodes_dof[:-1], nodes_dof[:-1] + 1, nodes_dof[1:], nodes_dof[1:] + 1], axis=1)
-
-
 def assemble_mass_damping(model: ReducedModel, info: dict, moduli: np.ndarray,
                           params: TrackDynamicsParameters) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     """(M, C) csr in assemble_sparse's DOF numbering.
@@ -275,43 +245,36 @@ def assemble_mass_damping(model: ReducedModel, info: dict, moduli: np.ndarray,
     n = len(info["kind"])
     tau = params.pad_time_constant_s
     cb = params.ballast_damping_modulus
-    mass, damp = _Coo(), _Coo()
+    mass, damp = [], []
     for re in rail_elements(model):
         mats = winkler_foundation(re.mass_per_length, re.length)
-        if not params.consistent_mass:
-            mats = _lumped(mats)
-        mass.add_elements(_beam_element_dofs(re.dof_w), mats)
-    for si, sl in enumerate(model.slices):
-        off = int(info["slice_offset"][si])
-        s = L.sleeper(sl["sleeper"])
-        y = sl["y_nodes"]
+        mass.append(element_entries(beam_element_dofs(re.dof_w), mats if params.consistent_mass else _lumped(mats)))
+    for off, chain in zip(info["slice_offset"], model.chains):
+        s = L.sleeper(chain.sleeper)
+        y = chain.y_nodes
+        sleeper_dof = chain.dofs.sleeper_dof
         if not s.fixed:
             sec = L.sleeper_sections[s.section]
-            d = _beam_element_dofs(sl["sleeper_dof"] + off)
+            d = beam_element_dofs(sleeper_dof + off)
             le = np.diff(y)
             m = winkler_foundation(sec.density * sec.area, le)
-            mass.add_elements(d, m if params.consistent_mass else _lumped(m))
-            damp.add_elements(d, winkler_foundation(cb, le))
-        for j, pdofs in sl["plate_dof"].items():
-            plate = L.plates[j]
-            psec = L.plate_sections[plate.section]
+            mass.append(element_entries(d, m if params.consistent_mass else _lumped(m)))
+            damp.append(element_entries(d, winkler_foundation(cb, le)))
+        for j, pdofs in chain.dofs.plate_dof.items():
+            psec = L.plate_sections[L.plates[j].section]
             nodes = np.nonzero(pdofs >= 0)[0]
             lp = np.diff(y[nodes])
-            dp = _beam_element_dofs(pdofs[nodes] + off)
+            dp = beam_element_dofs(pdofs[nodes] + off)
             m = winkler_foundation(psec.density * psec.area, lp)
-            mass.add_elements(dp, m if params.consistent_mass else _lumped(m))
+            mass.append(element_entries(dp, m if params.consistent_mass else _lumped(m)))
             unit = winkler_foundation(tau * moduli[j], lp)
             if s.fixed:
-                damp.add_elements(dp, unit)
+                damp.append(element_entries(dp, unit))
             else:
-                ds = _beam_element_dofs(sl["sleeper_dof"][nodes] + off)
-                both = np.concatenate([dp, ds], axis=1)
-                coupling = np.block([[unit, -unit], [-unit, unit]])
-                damp.add_elements(both, coupling)
-        rows = np.asarray(sl["seat_rows"]) + off
-        dofs = np.asarray(sl["seat_dofs"])
-        damp.add_spring(rows, dofs, tau * np.asarray(sl["seat_k"], float))
-    return mass.csr(n), damp.csr(n)
+                both = np.concatenate([dp, beam_element_dofs(sleeper_dof[nodes] + off)], axis=1)
+                damp.append(element_entries(both, np.block([[unit, -unit], [-unit, unit]])))
+        damp.append(spring_entries(chain.seat_rows + off, chain.seat_dofs, tau * chain.seat_k))
+    return Coo.join(mass).csr(n), Coo.join(damp).csr(n)
 
 
 def _lumped(mats: np.ndarray) -> np.ndarray:

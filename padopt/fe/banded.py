@@ -1,9 +1,13 @@
-"""Banded symmetric kernels (numba): LDL^T factorisation, solves, and selected inversion (Takahashi)
-of the band of the inverse. Storage is LAPACK's lower form: ab[d, i] = A[i + d, i], d = 0..p.
+"""Banded symmetric kernels (numba): LDL^T factorisation, the solve, and selected inversion (Takahashi) of
+the band of the inverse. One storage for every band in padopt, row-major along the offset:
+f[i, d] = A[i + d, i], d = 0..p, shape (n, p + 1), so that each DOF's column below the diagonal is
+contiguous. A factor in place holds f[i, 0] = D_i and f[i, d] = L[i + d, i].
 
 Track models are quasi one-dimensional, so numbering the DOFs along the track keeps the band narrow and
 these loops cost O(n p^2); the selected inversion gives the whole diagonal of K^-1 (the compliance at
-every DOF) without n solves (Takahashi, Fagan & Chen 1973; Erisman & Tinney 1975).
+every DOF) without n solves (Takahashi, Fagan & Chen 1973; Erisman & Tinney 1975). A block-diagonal band
+(chains that do not couple) factors block by block with no fill between blocks, so a slice f[lo:hi] of
+its factor is the factor of block lo..hi-1.
 """
 from __future__ import annotations
 
@@ -12,64 +16,59 @@ from numba import njit
 
 
 @njit(cache=True)
-def ldl_banded(ab):
-    """In-place banded LDL^T: on return ab[0] holds D and ab[d, i] = L[i + d, i]. Returns -1 - j if
-    pivot j is not positive (the matrix is not positive definite there), else the number of rows."""
-    p = ab.shape[0] - 1
-    n = ab.shape[1]
+def ldl_banded(f):
+    """In-place banded LDL^T of f (n, p + 1). Returns -1 - j if pivot j is not positive (the matrix is not
+    positive definite there), else the number of rows."""
+    n, w = f.shape
+    p = w - 1
     for j in range(n):
-        d = ab[0, j]
+        d = f[j, 0]
         if not d > 0.0:
             return -1 - j
         m = min(p, n - 1 - j)
         for i in range(1, m + 1):
-            lij = ab[i, j] / d
+            lij = f[j, i] / d
             if lij != 0.0:
                 for k in range(i, m + 1):
                     # A[j+k, j+i] -= L[j+i, j] * A[j+k, j]
-                    ab[k - i, j + i] -= lij * ab[k, j]
+                    f[j + i, k - i] -= lij * f[j, k]
         for i in range(1, m + 1):
-            ab[i, j] /= d
+            f[j, i] /= d
     return n
 
 
 @njit(cache=True)
-def solve_ldl_banded(ab, b):
-    """Solve (L D L^T) x = b for a factor from ldl_banded; b is (n, m), overwritten with x."""
-    p = ab.shape[0] - 1
-    n = ab.shape[1]
-    m = b.shape[1]
-    for j in range(n):
-        lim = min(p, n - 1 - j)
-        for i in range(1, lim + 1):
-            l = ab[i, j]
-            if l != 0.0:
-                for c in range(m):
-                    b[j + i, c] -= l * b[j, c]
-    for j in range(n):
-        dj = ab[0, j]
-        for c in range(m):
-            b[j, c] /= dj
+def band_solve(f, x, start):
+    """Solve (L D L^T) x = b in place for one vector b (n,) and a factor f from ldl_banded; b is zero
+    before index `start` (skipped)."""
+    n, w = f.shape
+    p = w - 1
+    for j in range(start, n):
+        xj = x[j]
+        if xj != 0.0:
+            lim = min(p, n - 1 - j)
+            for i in range(1, lim + 1):
+                x[j + i] -= f[j, i] * xj
+    for j in range(start, n):
+        x[j] /= f[j, 0]
     for j in range(n - 1, -1, -1):
         lim = min(p, n - 1 - j)
+        s = x[j]
         for i in range(1, lim + 1):
-            l = ab[i, j]
-            if l != 0.0:
-                for c in range(m):
-                    b[j, c] -= l * b[j + i, c]
-    return b
+            s -= f[j, i] * x[j + i]
+        x[j] = s
 
 
 @njit(cache=True)
-def selected_inverse(ab, width):
-    """Band of Z = A^-1 of half-width `width` >= p from the LDL^T factor in ab, stored row-major along
-    the offset: zt[i, d] = Z[i + d, i].
+def selected_inverse(f, width):
+    """Band of Z = A^-1 of half-width max(width, p) from the LDL^T factor f, in the same storage:
+    zt[i, d] = Z[i + d, i].
 
     Z[j, i] = -sum_k L[i+k, i] Z[j, i+k] (j > i) and Z[i, i] = 1/D_i - sum_k L[i+k, i] Z[i+k, i]; every
     entry inside the band needs only entries inside it, so the band is exact. For each (i, k) the update
     over the offsets d >= k is one contiguous axpy."""
-    p = ab.shape[0] - 1
-    n = ab.shape[1]
+    n, pw = f.shape
+    p = pw - 1
     w = max(width, p)
     zt = np.zeros((n, w + 1))
     col = np.zeros(w + 1)
@@ -79,7 +78,7 @@ def selected_inverse(ab, width):
         for d in range(dmax + 1):
             col[d] = 0.0
         for k in range(1, kmax + 1):
-            l = ab[k, i]
+            l = f[i, k]
             if l == 0.0:
                 continue
             q = i + k
@@ -93,17 +92,8 @@ def selected_inverse(ab, width):
                 col[d] -= l * zt[i + d, k - d]
         s = 0.0
         for k in range(1, kmax + 1):
-            s += ab[k, i] * col[k]
-        zt[i, 0] = 1.0 / ab[0, i] - s
+            s += f[i, k] * col[k]
+        zt[i, 0] = 1.0 / f[i, 0] - s
         for d in range(1, dmax + 1):
             zt[i, d] = col[d]
     return zt
-
-
-def dense_to_band(a: np.ndarray, p: int) -> np.ndarray:
-    """Lower band storage of a symmetric dense matrix (for tests)."""
-    n = a.shape[0]
-    ab = np.zeros((p + 1, n))
-    for d in range(p + 1):
-        ab[d, : n - d] = np.diagonal(a, -d)
-    return ab

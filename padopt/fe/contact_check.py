@@ -2,15 +2,16 @@
 of assumption A15 (docs/assumptions.md). Units: N, m.
 
 The evaluator couples an unfastened switch or point rail to its slide plate with a linear spring that also
-carries tension. `compression_only_stiffness` solves the same matrix with those springs compression-only: the
+carries tension. `SlideContactCheck.stiffness` solves the same matrix with those springs compression-only: the
 rails' own weight first, then a wheel load at a rail point; a slide contact in tension is opened (its spring
 removed) and the solve repeated until the set of open contacts settles.
 """
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+from padopt.fe.assembly import spring_entries
 
 G = 9.80665  # m/s^2
 
@@ -20,10 +21,10 @@ def slide_seats(model, info):
     L = model.layout
     unfastened = {(r.name, n) for r in L.rails for n, f in zip(r.seat_sleepers, r.seat_fastened) if not f}
     out = []
-    for off, sl in zip(info["slice_offset"], model.slices):
-        for row, dof, k in zip(sl["seat_rows"], sl["seat_dofs"], sl["seat_k"]):
+    for off, chain in zip(info["slice_offset"], model.chains):
+        for row, dof, k in zip(chain.seat_rows, chain.seat_dofs, chain.seat_k):
             rail = L.rails[info["rail"][dof]].name
-            if (rail, sl["sleeper"]) in unfastened:
+            if (rail, chain.sleeper) in unfastened:
                 out.append((int(dof), int(row) + int(off), float(k)))
     return np.array([s[0] for s in out]), np.array([s[1] for s in out]), np.array([s[2] for s in out])
 
@@ -51,11 +52,8 @@ def solve_compression_only(K, f, rail_dof, plate_dof, k, max_iterations: int = 3
     is_open = np.zeros(len(k), bool)
     n = K.shape[0]
     for _ in range(max_iterations):
-        kk = np.where(is_open, k, 0.0)  # springs to remove
-        rows = np.concatenate([rail_dof, plate_dof, rail_dof, plate_dof])
-        cols = np.concatenate([rail_dof, plate_dof, plate_dof, rail_dof])
-        vals = np.concatenate([-kk, -kk, kk, kk])
-        Ka = (K + sp.csr_matrix((vals, (rows, cols)), shape=(n, n))).tocsc()
+        removed = spring_entries(rail_dof, plate_dof, -np.where(is_open, k, 0.0))
+        Ka = (K + removed.csr(n)).tocsc()
         u = spla.spsolve(Ka, f)
         gap = u[rail_dof] - u[plate_dof]  # > 0: the rail presses on the plate (w positive down)
         new_open = gap < 0  # open where the rail would pull on the plate; a closed one where it presses
@@ -63,7 +61,6 @@ def solve_compression_only(K, f, rail_dof, plate_dof, k, max_iterations: int = 3
             return u, is_open
         is_open = new_open
     raise RuntimeError("active set did not settle")
-
 
 
 class SlideContactCheck:

@@ -5,6 +5,7 @@ Units: moduli in N/m per m of plate length, stiffness in N/m, positions in m.
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +30,10 @@ class ClassMap:
 
 
 class Evaluator:
-    """`evaluate(k)` -> stiffness (N/m) at `points`; `evaluate_with_gradient(k)` adds dK/dk."""
+    """`evaluate(k)` -> stiffness (N/m) at `points`; `evaluate_with_gradient(k)` adds dK/dk.
+
+    k is one modulus per plate, or one per class when the evaluator has a class map; `points` (indices
+    into the evaluator's points, default all) restricts the outputs to where they are needed."""
 
     def __init__(self, layout: Layout, class_map: ClassMap | None = None, **model_options):
         self.layout = layout
@@ -61,6 +65,13 @@ class Evaluator:
         self.class_map = class_map
         self.n_evaluations = 0
 
+    def with_class_map(self, class_map: ClassMap | None) -> Evaluator:
+        """The same model read through another class map (no rebuild; the model is shared)."""
+        view = copy.copy(self)
+        view.class_map = class_map
+        view.n_evaluations = 0
+        return view
+
     @property
     def k0(self) -> np.ndarray:
         """The layout's own pad moduli (N/m per m)."""
@@ -69,21 +80,23 @@ class Evaluator:
     def plate_moduli(self, k) -> np.ndarray:
         return self.class_map.plate_moduli(k) if self.class_map is not None else np.asarray(k, float)
 
-    def evaluate(self, k) -> np.ndarray:
-        """Stiffness (N/m) at every point (route, side, x) for pad moduli k (plates, or classes)."""
+    def _outputs(self, points) -> np.ndarray:
+        return self.point_output if points is None else self.point_output[points]
+
+    def evaluate(self, k, points=None) -> np.ndarray:
+        """Stiffness (N/m) at the points (route, side, x) for pad moduli k (plates, or classes)."""
         self.n_evaluations += 1
         c = self.model.compliance(self.plate_moduli(k))
-        return 1.0 / c[self.point_output]
+        return 1.0 / c[self._outputs(points)]
 
-    def evaluate_with_gradient(self, k) -> tuple[np.ndarray, np.ndarray]:
-        """(stiffness (n_points,), dK/dk (n_points, n_variables)) in N/m and m."""
+    def evaluate_with_gradient(self, k, points=None) -> tuple[np.ndarray, np.ndarray]:
+        """(stiffness (n_points,), dK/dk (n_points, n_variables)) in N/m and m, dK/dk by the adjoint."""
         self.n_evaluations += 1
         c, dc = self.model.compliance_gradient(self.plate_moduli(k))
-        K = 1.0 / c[self.point_output]
-        dK = -(K**2)[:, None] * dc[self.point_output]
-        if self.class_map is not None:
-            dK = np.asarray((sp.csr_matrix(dK) @ self.class_map.matrix).todense())
-        return K, dK
+        out = self._outputs(points)
+        K = 1.0 / c[out]
+        dc_dk = dc[out] if self.class_map is None else dc[out] @ self.class_map.matrix
+        return K, -(K**2)[:, None] * dc_dk
 
     def profile(self, k=None) -> Profile:
         """The Profile for pad moduli k (default: the layout's own)."""

@@ -14,13 +14,14 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from padopt.errors import InputError
+from padopt.fe.assembly import Coo, element_entries, spring_entries
 from padopt.fe.elements import rotation_3d, timoshenko_beam_3d
+from padopt.fe.mesh import TOL, merge, sleeper_stations, subdivide
 from padopt.layout.model import BeamSection, Layout, Plate, Rail, Sleeper
 
 RAIL_ELEMENT = 0.01  # m, longest rail element along the rail's plan path
 PLATE_ELEMENT = 0.01  # m, base plates (and the sleeper under them)
 SLEEPER_ELEMENT = 0.02  # m, bare sleeper
-TOL = 1e-6  # m, two positions closer than this are the same node
 _CHUNK = 20000  # elements per vectorised stiffness block (bounds the temporary memory)
 W = 2  # index of the vertical displacement among a node's (u, v, w, rx, ry, rz)
 
@@ -46,21 +47,6 @@ class Restraints:
 
 
 # ---- meshing (pure functions) -----------------------------------------------------------------------
-def merge(points, tol: float = TOL) -> np.ndarray:
-    """Sorted positions with near-duplicates (closer than tol) removed."""
-    p = np.sort(np.asarray(points, float))
-    return p[np.concatenate([[True], np.diff(p) > tol])] if len(p) else p
-
-
-def subdivide(key: np.ndarray, lengths: np.ndarray, max_len: np.ndarray | float) -> np.ndarray:
-    """Stations: each interval [key[i], key[i+1]] of true length lengths[i] cut into equal parts no
-    longer than max_len (scalar or one per interval)."""
-    n = np.maximum(1, np.ceil(lengths / max_len - 1e-9).astype(int))
-    seg = np.repeat(np.arange(len(n)), n)
-    local = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-    return np.concatenate([key[:-1][seg] + (np.diff(key) / n)[seg] * local, key[-1:]])
-
-
 def trapezoid_weights(s: np.ndarray) -> np.ndarray:
     """Tributary lengths of stations s for lumping a distributed spring (trapezoidal rule)."""
     d = np.diff(s)
@@ -77,19 +63,7 @@ def rail_stations(rail: Rail, sleeper_x: dict[int, float], extra_x, max_len: flo
     inside = [x for x in extra_x if rail.x_start - TOL <= x <= rail.x_end + TOL]
     key = merge(np.clip([rail.x_start, rail.x_end, *seats, *inside], rail.x_start, rail.x_end))
     y = rail.y_at(key, sleeper_x)
-    return subdivide(key, np.hypot(np.diff(key), np.diff(y)), max_len)
-
-
-def sleeper_stations(sleeper: Sleeper, plates: Sequence[Plate], seat_y, plate_len: float,
-                     sleeper_len: float) -> np.ndarray:
-    """y of a sleeper's nodes: ends, plate ends and rail seats, spaced <= plate_len under plates and
-    <= sleeper_len elsewhere. Plate nodes are the sleeper nodes inside the plate."""
-    key = merge([sleeper.y_min, sleeper.y_max, *(p.y_min for p in plates), *(p.y_max for p in plates), *seat_y])
-    mid = 0.5 * (key[:-1] + key[1:])
-    under = np.zeros(len(mid), bool)
-    for p in plates:
-        under |= (mid >= p.y_min - TOL) & (mid <= p.y_max + TOL)
-    return subdivide(key, np.diff(key), np.where(under, plate_len, sleeper_len))
+    return subdivide(key, max_len, lengths=np.hypot(np.diff(key), np.diff(y)))
 
 
 def rectangle_torsion(width: float, height: float) -> float:
@@ -123,36 +97,6 @@ def node_dofs(nodes: np.ndarray) -> np.ndarray:
     return 6 * np.asarray(nodes, np.int64)[:, None] + np.arange(6)
 
 
-# ---- assembly containers ------------------------------------------------------------------------------
-class _Coo:
-    """Growing COO triplets; springs between two DOFs (or one DOF and the fixed frame, b = -1)."""
-
-    def __init__(self):
-        self.r, self.c, self.v = [], [], []
-
-    def block(self, dofs: np.ndarray, mats: np.ndarray) -> None:
-        m = dofs.shape[1]
-        self.r.append(np.repeat(dofs, m, axis=1).ravel())
-        self.c.append(np.tile(dofs, (1, m)).ravel())
-        self.v.append(mats.ravel())
-
-    def springs(self, a, b, k) -> int:
-        """Adds the springs; returns the number of triplets written (1 grounded, 4 two-node)."""
-        a, b, k = (np.atleast_1d(np.asarray(z)) for z in (a, b, k))
-        a, b = a.astype(np.int64), b.astype(np.int64)
-        k = np.broadcast_to(k, a.shape).astype(float)
-        g = b < 0
-        self.r += [a[g], a[~g], b[~g], a[~g], b[~g]]
-        self.c += [a[g], a[~g], b[~g], b[~g], a[~g]]
-        self.v += [k[g], k[~g], k[~g], -k[~g], -k[~g]]
-        return int(g.sum() + 4 * (~g).sum())
-
-    def arrays(self):
-        if not self.r:
-            return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
-        return np.concatenate(self.r), np.concatenate(self.c), np.concatenate(self.v)
-
-
 @dataclass
 class _RailMesh:
     x: np.ndarray  # m, node stations
@@ -174,8 +118,8 @@ class FullModel:
         self.restraints = restraints or Restraints()
         self._xy: list[np.ndarray] = []
         self.n_nodes = 0
-        self._fixed = _Coo()
-        self._pad = _Coo()  # unit pad springs; values scaled per design by the plate's modulus
+        self._fixed: list[Coo] = []
+        self._pad: list[Coo] = []  # unit pad springs; values scaled per design by the plate's modulus
         self._pad_plate: list[np.ndarray] = []
         extra = {}
         for name, x in points:
@@ -185,9 +129,8 @@ class FullModel:
         self._build_spacers()
         self.xy = np.concatenate(self._xy)
         self.n_dof = 6 * self.n_nodes
-        r, c, v = self._fixed.arrays()
-        self.k_fixed = sp.csc_matrix((v, (r, c)), shape=(self.n_dof,) * 2)
-        self._pad_coo = self._pad.arrays()
+        self.k_fixed = Coo.join(self._fixed).csc(self.n_dof)
+        self._pad_entries = Coo.join(self._pad)
         self._pad_plate = np.concatenate(self._pad_plate) if self._pad_plate else np.zeros(0, np.int64)
 
     # ---- nodes -----------------------------------------------------------------------------------------
@@ -206,7 +149,7 @@ class FullModel:
             s = slice(a, min(a + _CHUNK, ne))
             ke = global_beam_stiffness(xy[:-1][s], xy[1:][s], {k: v[s] for k, v in full.items()})
             dofs = np.concatenate([node_dofs(nodes[:-1][s]), node_dofs(nodes[1:][s])], axis=1)
-            self._fixed.block(dofs, ke)
+            self._fixed.append(element_entries(dofs, ke))
 
     # ---- rails -----------------------------------------------------------------------------------------
     def _build_rails(self, extra: dict[str, list[float]], max_len: float) -> None:
@@ -309,10 +252,10 @@ class FullModel:
             d = node_dofs(sleeper_nodes)
             w = trapezoid_weights(y)
             ground = np.full(len(y), -1)
-            self._fixed.springs(d[:, W], ground, s.ballast_modulus * w)
+            self._fixed.append(spring_entries(d[:, W], ground, s.ballast_modulus * w))
             for c in (0, 1):
-                self._fixed.springs(d[:, c], ground, R.ballast_shear * w)
-            self._fixed.springs(d[:, 4], ground, R.ballast_roll * w)
+                self._fixed.append(spring_entries(d[:, c], ground, R.ballast_shear * w))
+            self._fixed.append(spring_entries(d[:, 4], ground, R.ballast_roll * w))
         for j, p in zip(plate_ids, plates):
             inside = np.nonzero((y >= p.y_min - TOL) & (y <= p.y_max + TOL))[0]
             yp = y[inside]
@@ -323,11 +266,12 @@ class FullModel:
             below = sleeper_nodes[inside]
             ds = np.where(below[:, None] >= 0, node_dofs(np.maximum(below, 0)), -1)
             w = trapezoid_weights(yp)
-            written = self._pad.springs(dp[:, W], ds[:, W], w)  # unit modulus, times pad_modulus per design
-            self._pad_plate.append(np.full(written, j))
+            pad = spring_entries(dp[:, W], ds[:, W], w)  # unit modulus, times pad_modulus per design
+            self._pad.append(pad)
+            self._pad_plate.append(np.full(len(pad), j))
             for c in (0, 1):
-                self._fixed.springs(dp[:, c], ds[:, c], R.plate_shear * w)
-            self._fixed.springs(dp[:, 4], ds[:, 4], R.plate_roll * w)
+                self._fixed.append(spring_entries(dp[:, c], ds[:, c], R.plate_shear * w))
+            self._fixed.append(spring_entries(dp[:, 4], ds[:, 4], R.plate_roll * w))
             for name, ya, krp in zip(p.rails, self._seat_y(p, s.number), p.rail_pads):
                 self._add_seat(name, s, pn[int(np.argmin(np.abs(yp - ya)))], krp)
 
@@ -338,24 +282,23 @@ class FullModel:
         if rn < 0:
             raise InputError(f"rail '{rail_name}' has no node at sleeper {s.number}", source=self.layout.source)
         dr, dp = node_dofs([rn])[0], node_dofs([plate_node])[0]
-        self._fixed.springs(dr[W], dp[W], rail_pad)
+        self._fixed.append(spring_entries(dr[W], dp[W], rail_pad))
         for c in (0, 1):
-            self._fixed.springs(dr[c], dp[c], R.seat_shear)
+            self._fixed.append(spring_entries(dr[c], dp[c], R.seat_shear))
         t = self.rail_tangent(rail_name, rn)
         rot = dr[3:5]  # roll about the rail axis (t, horizontal): k t t^T on (rx, ry)
-        self._fixed.block(rot[None, :], R.seat_roll * np.outer(t, t)[None])
+        self._fixed.append(element_entries(rot[None, :], R.seat_roll * np.outer(t, t)[None]))
 
     def _build_spacers(self) -> None:
         for b in self.layout.spacer_blocks:
             a, c = (self.node_of(n, b.x) for n in b.rails)
-            self._fixed.springs(6 * a + W, 6 * c + W, b.stiffness)
+            self._fixed.append(spring_entries(6 * a + W, 6 * c + W, b.stiffness))
 
     # ---- per design ----------------------------------------------------------------------------------
     def stiffness(self, pad_moduli=None) -> sp.csc_matrix:
         """Global stiffness (N/m, N, N m) for pad moduli (N/m per m, plate order; None: the layout's)."""
         k = self._design(pad_moduli)
-        r, c, v = self._pad_coo
-        pad = sp.csc_matrix((v * k[self._pad_plate], (r, c)), shape=(self.n_dof,) * 2)
+        pad = self._pad_entries.scaled(k[self._pad_plate]).csc(self.n_dof)
         K = self.k_fixed + pad
         K = ((K + K.T) * 0.5).tocsc()  # remove round-off asymmetry of T^T k T
         K.sum_duplicates()

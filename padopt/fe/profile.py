@@ -5,9 +5,7 @@ Inside: N/m and m. The CSV and the summary are in kN/mm, labelled.
 """
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -67,16 +65,6 @@ class Profile:
                 p = sides[side]
                 for x, k in zip(p.x, p.stiffness):
                     yield route, side, float(x), float(k) / 1e6
-
-    def to_csv(self, path: "str | Path") -> Path:
-        """Long format: route,rail,x_m,stiffness_kN_per_mm (rail is 'stock' or 'inner')."""
-        path = Path(path)
-        with path.open("w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(["route", "rail", "x_m", "stiffness_kN_per_mm"])
-            for route, side, x, k in self.rows():
-                w.writerow([route, side, f"{x:.4f}", f"{k:.5f}"])
-        return path
 
 
 def route_selection(layout: Layout, rails: np.ndarray, xs: np.ndarray, rail_names: tuple[str, ...]):

@@ -2,17 +2,18 @@
 sleepers as beams on a Winkler ballast bed; every rail of both routes on the shared sleepers.
 
 Reduction (see docs/evaluator.md): each sleeper's plates and sleeper form a small chain in y that only the
-rail pads tie to the rails. Per design it is condensed (banded, in one compiled loop over sleepers) onto
-the rail-seat DOFs; the rails with the condensed supports form a band matrix in x, factorised once per
-design; the diagonal of its inverse (selected inversion) is the compliance at every rail node. The pad
-moduli enter the sleeper chains linearly, as fixed sparse maps (top88-style), so nothing is re-assembled
-between designs. Gradients by the adjoint: d(1/K_i)/dk_j = -u_i^T C_j u_i with u_i the displacement
-under the unit load i, read from the band of the inverse.
+rail pads tie to the rails. Per design the chains are condensed (padopt.fe.condense, one compiled loop over
+sleepers) onto the rail-seat DOFs; the rails with the condensed supports form a band matrix in x, factorised
+once per design; the diagonal of its inverse (selected inversion) is the compliance at every rail node. The
+pad moduli enter the sleeper chains linearly, as fixed sparse maps (top88-style), so nothing is re-assembled
+between designs. Gradients by the adjoint: d(1/K_i)/dk_j = -u_i^T C_j u_i with u_i the displacement under
+the unit load i, read from the band of the inverse.
 
 Units: SI. Design vector k: the pad modulus under every plate (N/m per m of plate length), plate order.
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,31 +21,19 @@ import scipy.sparse as sp
 from numba import njit
 
 from padopt.errors import InputError
-from padopt.fe.banded import ldl_banded, selected_inverse, solve_ldl_banded
+from padopt.fe.assembly import Coo, beam_element_dofs, element_entries
+from padopt.fe.banded import ldl_banded, selected_inverse
+from padopt.fe.condense import Condensation, SingularChain, condense
 from padopt.fe.elements import timoshenko_beam, winkler_foundation
-from padopt.layout.model import Layout
+from padopt.fe.mesh import INSIDE, merge, sleeper_stations, subdivide
+from padopt.layout.model import Layout, Plate, Sleeper
 
 OUTPUT_SPACING = 0.15  # m, at most, between output points along a rail
 PLATE_ELEMENT = 0.05  # m, plate beam elements (pad of ~1e8 N/m/m on a ~2e5 N m2 plate: beta L < 0.2)
 SLEEPER_ELEMENT = 0.10  # m, sleeper beam elements
 GRADIENT_WINDOW = 8.0  # m: influences decay as exp(-beta x), beta ~ 1.2/m; the truncation is certified per call
-_TOL = 1e-7
 # kinds of DOF in the uncondensed model (assemble_sparse)
 DOF_RAIL_W, DOF_RAIL_THETA, DOF_SLEEPER_W, DOF_SLEEPER_PSI, DOF_PLATE_W, DOF_PLATE_PSI = range(6)
-
-
-def _merge(points: np.ndarray, tol: float = 1e-6) -> np.ndarray:
-    pts = np.sort(np.asarray(points, float))
-    keep = np.concatenate([[True], np.diff(pts) > tol])
-    return pts[keep]
-
-
-def _subdivide(points: np.ndarray, max_len: float) -> np.ndarray:
-    out = [points[:1]]
-    for a, b in zip(points[:-1], points[1:]):
-        n = max(1, int(np.ceil((b - a) / max_len - 1e-9)))
-        out.append(a + (b - a) * np.arange(1, n + 1) / n)
-    return np.concatenate(out)
 
 
 @dataclass(frozen=True)
@@ -57,6 +46,207 @@ class Outputs:
     rail_names: tuple[str, ...]
 
 
+# ---- rails: the banded system in x ----------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class RailDofs:
+    """Rail-system numbering: per rail the grid indices of its nodes and the DOF of w at each (theta is the
+    next DOF); a joined rail's first node is its partner's last node."""
+
+    node_pos: list[np.ndarray]
+    dof_w: list[np.ndarray]
+    n_dof: int
+
+
+def rail_grid(layout: Layout, spacing: float) -> np.ndarray:
+    """x (m) of the rail nodes, one grid for every rail: the sleepers, rail ends and spacer blocks, and
+    stations at most `spacing` apart (on the overhangs beyond the outer sleepers too)."""
+    sx = np.array(sorted({s.x for s in layout.sleepers}))
+    pts = [subdivide(sx, spacing)]
+    pts += [np.array([r.x_start, r.x_end]) for r in layout.rails]
+    pts += [np.array([b.x for b in layout.spacer_blocks])]
+    grid = merge(np.concatenate(pts))
+    return merge(np.concatenate([grid, subdivide(grid, spacing)]))
+
+
+def number_rail_dofs(layout: Layout, grid: np.ndarray) -> RailDofs:
+    """Rail DOFs numbered position by position along the grid, so that the band stays narrow."""
+    rail_index = {r.name: i for i, r in enumerate(layout.rails)}
+    node_pos = []
+    for r in layout.rails:
+        ks = np.nonzero((grid >= r.x_start - 1e-6) & (grid <= r.x_end + 1e-6))[0]
+        if len(ks) < 2:
+            raise InputError(f"rail '{r.name}' is shorter than one element", source=layout.source, entry="rails")
+        node_pos.append(ks)
+    first_shared = {i: rail_index[r.joined_to] for i, r in enumerate(layout.rails) if r.joined_to}
+    dof_w = [np.full(len(ks), -1) for ks in node_pos]
+    pos_members = [[] for _ in grid]
+    for i, ks in enumerate(node_pos):
+        for local, k in enumerate(ks):
+            pos_members[k].append((i, local))
+    ndof = 0
+    for members in pos_members:
+        for i, local in members:
+            if local == 0 and i in first_shared:
+                continue
+            dof_w[i][local] = ndof
+            ndof += 2
+        for i, local in members:
+            if local == 0 and i in first_shared:
+                dof_w[i][0] = dof_w[first_shared[i]][-1]
+    return RailDofs(node_pos, dof_w, ndof)
+
+
+def rail_entries(layout: Layout, grid: np.ndarray, dofs: RailDofs, w_dof_at: Callable[[str, float], int]) -> Coo:
+    """Stiffness entries of the rails' beam elements (midpoint section factors) and the spacer blocks."""
+    parts = []
+    for i, r in enumerate(layout.rails):
+        sec = layout.rail_sections[r.section]
+        xk = grid[dofs.node_pos[i]]
+        af, inf = r.section_factors(0.5 * (xk[:-1] + xk[1:]))
+        ke = timoshenko_beam(sec.bending_stiffness * inf, sec.shear_stiffness * af, np.diff(xk))
+        parts.append(element_entries(beam_element_dofs(dofs.dof_w[i]), ke))
+    for b in layout.spacer_blocks:
+        pair = np.array([[w_dof_at(name, b.x) for name in b.rails]])
+        parts.append(element_entries(pair, b.stiffness * np.array([[[1.0, -1.0], [-1.0, 1.0]]])))
+    return Coo.join(parts)
+
+
+# ---- sleepers: one condensable chain in y per sleeper -----------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class ChainDofs:
+    """Local DOFs of a sleeper chain, numbered node by node: the sleeper's (w, psi) unless it is fixed,
+    then each plate's (w, psi) where the plate covers the node."""
+
+    sleeper_dof: np.ndarray  # per node: local DOF of the sleeper's w (psi: the next), -1 if fixed
+    plate_dof: dict[int, np.ndarray]  # per plate index: per node local DOF of its w, -1 off the plate
+    kind: np.ndarray  # per local DOF: DOF_* kind
+    plate_of: np.ndarray  # per local DOF: plate index, -1 for the sleeper's
+    y: np.ndarray  # per local DOF: y (m)
+
+    @property
+    def n(self) -> int:
+        return len(self.kind)
+
+
+@dataclass(frozen=True, eq=False)
+class PadElements:
+    """Plate pad elements: plate index, element DOFs (w1, psi1, w2, psi2) of the plate and of the sleeper
+    under it (-1 on a fixed sleeper), and the Winkler matrix per unit modulus (4, 4) of each (m)."""
+
+    plate: np.ndarray
+    plate_dofs: np.ndarray
+    sleeper_dofs: np.ndarray
+    unit: np.ndarray
+
+    @classmethod
+    def join(cls, parts: Sequence[PadElements]) -> PadElements:
+        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in
+                     ("plate", "plate_dofs", "sleeper_dofs", "unit")))
+
+    def entries(self) -> tuple[Coo, np.ndarray]:
+        """(lower-triangle entries per unit modulus, plate of each entry): plate to sleeper, or plate to
+        the fixed frame on a fixed sleeper."""
+        if np.all(self.sleeper_dofs < 0):
+            dofs, mats = self.plate_dofs, self.unit
+        else:
+            dofs = np.concatenate([self.plate_dofs, self.sleeper_dofs], axis=1)
+            mats = np.block([[self.unit, -self.unit], [-self.unit, self.unit]])
+        full = element_entries(dofs, mats)
+        keep = full.rows >= full.cols
+        plate = np.repeat(self.plate, dofs.shape[1] ** 2)
+        return Coo(full.rows[keep], full.cols[keep], full.values[keep]), plate[keep]
+
+
+@dataclass(frozen=True, eq=False)
+class SleeperChain:
+    """One sleeper with its plates as a chain of beams in y, tied to the rails by its rail pads only."""
+
+    sleeper: int  # sleeper number
+    y_nodes: np.ndarray  # m, node positions along the sleeper
+    dofs: ChainDofs
+    fixed: Coo  # lower triangle, design-independent: beams, ballast, rail pads on the chain side (N/m ...)
+    pad: Coo  # lower triangle of the plate pads per unit modulus
+    pad_plate: np.ndarray  # plate of each pad entry
+    pads: PadElements
+    seat_rows: np.ndarray  # local DOF under each rail seat (the plate's w there)
+    seat_k: np.ndarray  # N/m, rail pad of each seat
+    seat_dofs: np.ndarray  # rail-system DOF of the rail's w at each seat
+
+    @property
+    def n(self) -> int:
+        return self.dofs.n
+
+    @property
+    def bandwidth(self) -> int:
+        return int(max((self.fixed.rows - self.fixed.cols).max(initial=0),
+                       (self.pad.rows - self.pad.cols).max(initial=0)))
+
+
+def number_chain_dofs(y: np.ndarray, fixed: bool, plate_ids: Sequence[int], plates: Sequence[Plate]) -> ChainDofs:
+    """Number the chain's DOFs node by node (see ChainDofs)."""
+    sleeper_dof = np.full(len(y), -1)
+    plate_dof = {j: np.full(len(y), -1) for j in plate_ids}
+    n = 0
+    kinds, owner, ypos = [], [], []
+    for a, ya in enumerate(y):
+        if not fixed:
+            sleeper_dof[a] = n
+            n += 2
+            kinds += [DOF_SLEEPER_W, DOF_SLEEPER_PSI]
+            owner += [-1, -1]
+            ypos += [ya, ya]
+        for j, p in zip(plate_ids, plates):
+            if p.y_min - INSIDE <= ya <= p.y_max + INSIDE:
+                plate_dof[j][a] = n
+                n += 2
+                kinds += [DOF_PLATE_W, DOF_PLATE_PSI]
+                owner += [j, j]
+                ypos += [ya, ya]
+    return ChainDofs(sleeper_dof, plate_dof, np.array(kinds, np.int64), np.array(owner, np.int64), np.array(ypos))
+
+
+def plate_pad_elements(j: int, y: np.ndarray, dofs: ChainDofs) -> PadElements:
+    """The pad elements under plate j between its consecutive nodes."""
+    nodes = np.nonzero(dofs.plate_dof[j] >= 0)[0]
+    dp = beam_element_dofs(dofs.plate_dof[j][nodes])
+    below = dofs.sleeper_dof[nodes]
+    ds = beam_element_dofs(below) if np.all(below >= 0) else np.full(dp.shape, -1)
+    return PadElements(np.full(len(dp), j), dp, ds, winkler_foundation(1.0, np.diff(y[nodes])))
+
+
+def build_chain(layout: Layout, s: Sleeper, plate_ids: Sequence[int], w_dof_at: Callable[[str, float], int],
+                plate_element: float, sleeper_element: float) -> SleeperChain:
+    """The chain of sleeper s and its plates: fine elements under plates, coarser on the bare sleeper."""
+    plates = [layout.plates[j] for j in plate_ids]
+    seats = [(j, name, krp, layout.rail(name).seat_y[layout.rail(name).seat_sleepers.index(s.number)])
+             for j, p in zip(plate_ids, plates) for name, krp in zip(p.rails, p.rail_pads)]
+    y = sleeper_stations(s, plates, [ya for *_, ya in seats], plate_element, sleeper_element)
+    dofs = number_chain_dofs(y, s.fixed, plate_ids, plates)
+    fixed = []
+    if not s.fixed:
+        ssec = layout.sleeper_sections[s.section]
+        le = np.diff(y)
+        ke = timoshenko_beam(ssec.bending_stiffness, ssec.shear_stiffness, le) + winkler_foundation(
+            s.ballast_modulus, le)
+        fixed.append(element_entries(beam_element_dofs(dofs.sleeper_dof), ke).lower())
+    seat_rows = []
+    for j, p in zip(plate_ids, plates):
+        psec = layout.plate_sections[p.section]
+        nodes = np.nonzero(dofs.plate_dof[j] >= 0)[0]
+        kb = timoshenko_beam(psec.bending_stiffness, psec.shear_stiffness, np.diff(y[nodes]))
+        fixed.append(element_entries(beam_element_dofs(dofs.plate_dof[j][nodes]), kb).lower())
+        for _, _, krp, ya in (seat for seat in seats if seat[0] == j):
+            row = dofs.plate_dof[j][int(np.argmin(np.abs(y - ya)))]
+            fixed.append(Coo(np.array([row]), np.array([row]), np.array([krp])))
+            seat_rows.append(row)
+    pads = PadElements.join([plate_pad_elements(j, y, dofs) for j in plate_ids])
+    pad, pad_plate = pads.entries()
+    return SleeperChain(s.number, y, dofs, Coo.join(fixed), pad, pad_plate, pads, np.array(seat_rows, np.int64),
+                        np.array([krp for _, _, krp, _ in seats], float),
+                        np.array([w_dof_at(name, s.x) for _, name, _, _ in seats], np.int64))
+
+
+# ---- the model ------------------------------------------------------------------------------------------
 class ReducedModel:
     """Built once per layout; `compliance(k)` and `compliance_gradient(k)` per design."""
 
@@ -65,77 +255,28 @@ class ReducedModel:
                  gradient_window: float = GRADIENT_WINDOW):
         self.layout = layout
         self.gradient_window = gradient_window
-        self._build_rails(output_spacing)
-        self._build_slices(plate_element, sleeper_element)
+        self.n_plates = len(layout.plates)
+        self.k0 = np.array([p.pad_modulus for p in layout.plates])
+        self.grid = rail_grid(layout, output_spacing)
+        numbering = number_rail_dofs(layout, self.grid)
+        self.node_pos, self.dof_w, self.n_rail_dof = numbering.node_pos, numbering.dof_w, numbering.n_dof
+        self.outputs = self._outputs()
+        self._rail_entries = rail_entries(layout, self.grid, numbering, self.w_dof_at)
+        plates_on: dict[int, list[int]] = {}
+        for j, p in enumerate(layout.plates):
+            plates_on.setdefault(p.sleeper, []).append(j)
+        self.chains = tuple(build_chain(layout, s, plates_on[s.number], self.w_dof_at, plate_element,
+                                        sleeper_element) for s in layout.sleepers if s.number in plates_on)
+        self._chain_band_maps()
+        self._couplings()
+        self._rail_band()
+        self._check_supported()
 
-    # ---- rails: the banded system in x --------------------------------------------------------------
-    def _build_rails(self, spacing: float) -> None:
-        L = self.layout
-        sx = np.array(sorted({s.x for s in L.sleepers}))
-        pts = [_subdivide(sx, spacing)]
-        pts += [np.array([r.x_start, r.x_end]) for r in L.rails]
-        pts += [np.array([b.x for b in L.spacer_blocks])]
-        grid = _merge(np.concatenate(pts))
-        # rail overhangs beyond the outer sleepers also get nodes every `spacing`
-        grid = _merge(np.concatenate([grid, _subdivide(grid, spacing)]))
-        self.grid = grid
-        rail_index = {r.name: i for i, r in enumerate(L.rails)}
-        node_pos = []  # per rail: grid indices of its nodes
-        for r in L.rails:
-            ks = np.nonzero((grid >= r.x_start - 1e-6) & (grid <= r.x_end + 1e-6))[0]
-            if len(ks) < 2:
-                raise InputError(f"rail '{r.name}' is shorter than one element", source=L.source, entry="rails")
-            node_pos.append(ks)
-        # DOF numbering position by position; a joined rail's first node is its partner's last node
-        first_shared = {}
-        for i, r in enumerate(L.rails):
-            if r.joined_to:
-                first_shared[i] = rail_index[r.joined_to]
-        dof_w = [np.full(len(ks), -1) for ks in node_pos]
-        pos_members = [[] for _ in grid]
-        for i, ks in enumerate(node_pos):
-            for local, k in enumerate(ks):
-                pos_members[k].append((i, local))
-        ndof = 0
-        for k, members in enumerate(pos_members):
-            for i, local in members:
-                if local == 0 and i in first_shared:
-                    continue
-                dof_w[i][local] = ndof
-                ndof += 2
-            for i, local in members:
-                if local == 0 and i in first_shared:
-                    partner = first_shared[i]
-                    dof_w[i][0] = dof_w[partner][-1]
-        self.n_rail_dof = ndof
-        self.node_pos = node_pos
-        self.dof_w = dof_w
-        # outputs: every rail node's w (a shared joint node is reported on both rails)
-        rails_o, xs_o, dofs_o = [], [], []
-        for i, ks in enumerate(node_pos):
-            rails_o.append(np.full(len(ks), i))
-            xs_o.append(grid[ks])
-            dofs_o.append(dof_w[i])
-        self.outputs = Outputs(np.concatenate(rails_o), np.concatenate(xs_o), np.concatenate(dofs_o),
-                               tuple(r.name for r in L.rails))
-        # rail beam elements
-        rows, cols, vals = [], [], []
-        for i, r in enumerate(L.rails):
-            sec = L.rail_sections[r.section]
-            xk = grid[node_pos[i]]
-            length = np.diff(xk)
-            af, inf = r.section_factors(0.5 * (xk[:-1] + xk[1:]))
-            ke = timoshenko_beam(sec.bending_stiffness * inf, sec.shear_stiffness * af, length)
-            d = np.stack([dof_w[i][:-1], dof_w[i][:-1] + 1, dof_w[i][1:], dof_w[i][1:] + 1], axis=1)
-            rows.append(np.repeat(d, 4, axis=1).ravel())
-            cols.append(np.tile(d, (1, 4)).ravel())
-            vals.append(ke.ravel())
-        for b in L.spacer_blocks:
-            da, db = (self.w_dof_at(name, b.x) for name in b.rails)
-            rows.append(np.array([da, da, db, db]))
-            cols.append(np.array([da, db, da, db]))
-            vals.append(b.stiffness * np.array([1.0, -1.0, -1.0, 1.0]))
-        self._rail_coo = (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals))
+    def _outputs(self) -> Outputs:
+        """Every rail node's w (a shared joint node is reported on both rails)."""
+        return Outputs(np.concatenate([np.full(len(ks), i) for i, ks in enumerate(self.node_pos)]),
+                       np.concatenate([self.grid[ks] for ks in self.node_pos]), np.concatenate(self.dof_w),
+                       tuple(r.name for r in self.layout.rails))
 
     def w_dof_at(self, rail_name: str, x: float) -> int:
         i = [r.name for r in self.layout.rails].index(rail_name)
@@ -145,195 +286,46 @@ class ReducedModel:
             raise InputError(f"no node of rail '{rail_name}' at x = {x:.3f} m", source=self.layout.source)
         return int(self.dof_w[i][j[0]])
 
-    # ---- sleepers: one condensable chain in y per sleeper ----------------------------------------------
-    def _build_slices(self, plate_element: float, sleeper_element: float) -> None:
-        L = self.layout
-        rail_index = {r.name: i for i, r in enumerate(L.rails)}
-        plates_on: dict[int, list[int]] = {}
-        for j, p in enumerate(L.plates):
-            plates_on.setdefault(p.sleeper, []).append(j)
-        slices = []
-        for s in L.sleepers:
-            js = plates_on.get(s.number, [])
-            if not js:
-                continue
-            slices.append(self._slice(s, js, rail_index, plate_element, sleeper_element))
-        self.slices = slices
-        n_max = max(sl["n"] for sl in slices)
-        p_max = max(sl["p"] for sl in slices)
-        seat_max = max(len(sl["seat_dofs"]) for sl in slices)
-        ns = len(slices)
-        self.n_max, self.p_max, self.seat_max = n_max, p_max, seat_max
-        size = (p_max + 1) * n_max
-        base = np.zeros(ns * size)
-        base.reshape(ns, p_max + 1, n_max)[:, 0, :] = 1.0  # padding DOFs
+    def _chain_band_maps(self) -> None:
+        """The chains side by side as one block-diagonal band (padopt.fe.banded storage): its fixed part
+        and the sparse map from the pad moduli to its entries."""
+        width = max(c.bandwidth for c in self.chains) + 1
+        self.chain_starts = np.concatenate([[0], np.cumsum([c.n for c in self.chains])]).astype(np.int64)
+        self.chain_width = width
+        base = np.zeros(self.chain_starts[-1] * width)
         prow, pcol, pval = [], [], []
-        self.seat_rows = np.zeros((ns, seat_max), np.int64)
-        self.seat_k = np.zeros((ns, seat_max))
-        self.seat_dofs = np.full((ns, seat_max), -1, np.int64)
-        self.n_int = np.zeros(ns, np.int64)
-        self.n_seat = np.zeros(ns, np.int64)
-        for si, sl in enumerate(slices):
-            n = sl["n"]
-            b = base[si * size:(si + 1) * size].reshape(p_max + 1, n_max)
-            b[0, :n] = 0.0
-            r, c, v = sl["fixed"]
-            np.add.at(b, (r - c, c), v)
-            r, c, v, plate = sl["pad"]
-            prow.append(si * size + (r - c) * n_max + c)
-            pcol.append(plate)
-            pval.append(v)
-            m = len(sl["seat_dofs"])
-            self.seat_rows[si, :m] = sl["seat_rows"]
-            self.seat_k[si, :m] = sl["seat_k"]
-            self.seat_dofs[si, :m] = sl["seat_dofs"]
-            self.n_int[si] = n
-            self.n_seat[si] = m
-        self.slice_base = base
+        for start, c in zip(self.chain_starts, self.chains):
+            np.add.at(base, (start + c.fixed.cols) * width + c.fixed.rows - c.fixed.cols, c.fixed.values)
+            prow.append((start + c.pad.cols) * width + c.pad.rows - c.pad.cols)
+            pcol.append(c.pad_plate)
+            pval.append(c.pad.values)
+        self.chain_base = base
         self.pad_map = sp.csr_matrix((np.concatenate(pval), (np.concatenate(prow), np.concatenate(pcol))),
-                                     shape=(ns * size, len(L.plates)))
-        # pad element data for gradients: per plate, its slice, its element DOFs and unit matrices
-        self._pad_elements(slices)
-        # rail band: fixed part plus the seat blocks
-        r, c, v = self._rail_coo
-        lo = r >= c
-        seat_r, seat_c = [], []
-        for sl in slices:
-            d = np.asarray(sl["seat_dofs"])
-            rr, cc = np.meshgrid(d, d, indexing="ij")
-            seat_r.append(rr.ravel())
-            seat_c.append(cc.ravel())
-        sr, sc = np.concatenate(seat_r), np.concatenate(seat_c)
-        keep = sr >= sc
-        self.rail_p = int(max((r[lo] - c[lo]).max(), (sr[keep] - sc[keep]).max()))
-        n = self.n_rail_dof
-        self.rail_base = np.zeros((self.rail_p + 1, n))
-        np.add.at(self.rail_base, (r[lo] - c[lo], c[lo]), v[lo])
-        self.n_plates = len(L.plates)
-        self.k0 = np.array([p.pad_modulus for p in L.plates])
-        self._check_supported()
+                                     shape=(len(base), self.n_plates))
+        pads = PadElements.join([c.pads for c in self.chains])
+        self.pe_chain = np.repeat(np.arange(len(self.chains)), [len(c.pads.plate) for c in self.chains])
+        self.pe_plate, self.pe_plate_dofs = pads.plate.astype(np.int64), pads.plate_dofs.astype(np.int64)
+        self.pe_sleeper_dofs, self.pe_matrix = pads.sleeper_dofs.astype(np.int64), pads.unit
 
-    def _slice(self, s, js, rail_index, plate_element, sleeper_element):
-        L = self.layout
-        plates = [L.plates[j] for j in js]
-        fixed = s.fixed
-        key_y = [s.y_min, s.y_max]
-        for p in plates:
-            key_y += [p.y_min, p.y_max]
-            for name in p.rails:
-                r = L.rails[rail_index[name]]
-                key_y.append(r.seat_y[r.seat_sleepers.index(s.number)])
-        key = _merge(np.array(key_y))
-        # fine elements inside plates, coarser on the bare sleeper
-        ys = [key[:1]]
-        for a, b in zip(key[:-1], key[1:]):
-            mid = 0.5 * (a + b)
-            under = any(p.y_min - 1e-9 <= mid <= p.y_max + 1e-9 for p in plates)
-            h = plate_element if under else sleeper_element
-            k = max(1, int(np.ceil((b - a) / h - 1e-9)))
-            ys.append(a + (b - a) * np.arange(1, k + 1) / k)
-        y = np.concatenate(ys)
-        nn = len(y)
-        # DOFs node by node: sleeper (w, psi) unless fixed, then each plate's (w, psi) present at the node
-        sleeper_dof = np.full(nn, -1)
-        plate_dof = {j: np.full(nn, -1) for j in js}
-        n = 0
-        kinds, owner, ypos = [], [], []
-        for a in range(nn):
-            if not fixed:
-                sleeper_dof[a] = n
-                n += 2
-                kinds += [DOF_SLEEPER_W, DOF_SLEEPER_PSI]
-                owner += [-1, -1]
-                ypos += [y[a], y[a]]
-            for j, p in zip(js, plates):
-                if p.y_min - 1e-9 <= y[a] <= p.y_max + 1e-9:
-                    plate_dof[j][a] = n
-                    n += 2
-                    kinds += [DOF_PLATE_W, DOF_PLATE_PSI]
-                    owner += [j, j]
-                    ypos += [y[a], y[a]]
-        fr, fc, fv = [], [], []
-        pr, pc, pv, pj = [], [], [], []
+    def _couplings(self) -> None:
+        """The rail pads as chain-rail couplings, sorted by chain: A[seat_dof, seat_row] = -k."""
+        self.seat_ptr = np.concatenate([[0], np.cumsum([len(c.seat_k) for c in self.chains])]).astype(np.int64)
+        self.seat_row = np.concatenate([start + c.seat_rows for start, c in zip(self.chain_starts, self.chains)])
+        self.seat_dof = np.concatenate([c.seat_dofs for c in self.chains])
+        self.seat_k = np.concatenate([c.seat_k for c in self.chains])
 
-        def add(store, dofs, mat, plate=None):
-            rr = np.repeat(dofs, len(dofs))
-            cc = np.tile(dofs, len(dofs))
-            vv = mat.ravel()
-            lo = rr >= cc
-            if plate is None:
-                store[0].append(rr[lo]); store[1].append(cc[lo]); store[2].append(vv[lo])
-            else:
-                store[0].append(rr[lo]); store[1].append(cc[lo]); store[2].append(vv[lo])
-                store[3].append(np.full(lo.sum(), plate))
-
-        ssec = L.sleeper_sections[s.section]
-        le = np.diff(y)
-        if not fixed:
-            ke = timoshenko_beam(ssec.bending_stiffness, ssec.shear_stiffness, le) + winkler_foundation(
-                s.ballast_modulus, le)
-            for e in range(nn - 1):
-                d = np.array([sleeper_dof[e], sleeper_dof[e] + 1, sleeper_dof[e + 1], sleeper_dof[e + 1] + 1])
-                add((fr, fc, fv), d, ke[e])
-        seat_rows, seat_k, seat_dofs = [], [], []
-        pad_elems = []
-        for j, p in zip(js, plates):
-            psec = L.plate_sections[p.section]
-            nodes = np.nonzero(plate_dof[j] >= 0)[0]
-            lp = np.diff(y[nodes])
-            kb = timoshenko_beam(psec.bending_stiffness, psec.shear_stiffness, lp)
-            unit = winkler_foundation(1.0, lp)
-            for e in range(len(nodes) - 1):
-                a, b = nodes[e], nodes[e + 1]
-                dp = np.array([plate_dof[j][a], plate_dof[j][a] + 1, plate_dof[j][b], plate_dof[j][b] + 1])
-                add((fr, fc, fv), dp, kb[e])
-                if fixed:
-                    add((pr, pc, pv, pj), dp, unit[e], plate=j)
-                    pad_elems.append((j, dp, None, unit[e]))
-                else:
-                    ds = np.array([sleeper_dof[a], sleeper_dof[a] + 1, sleeper_dof[b], sleeper_dof[b] + 1])
-                    both = np.concatenate([dp, ds])
-                    coupling = np.block([[unit[e], -unit[e]], [-unit[e], unit[e]]])
-                    add((pr, pc, pv, pj), both, coupling, plate=j)
-                    pad_elems.append((j, dp, ds, unit[e]))
-            for name, krp in zip(p.rails, p.rail_pads):
-                r = L.rails[rail_index[name]]
-                ya = r.seat_y[r.seat_sleepers.index(s.number)]
-                a = int(np.argmin(np.abs(y - ya)))
-                row = plate_dof[j][a]
-                fr.append(np.array([row])); fc.append(np.array([row])); fv.append(np.array([krp]))
-                seat_rows.append(row)
-                seat_k.append(krp)
-                seat_dofs.append(self.w_dof_at(name, s.x))
-        fr, fc, fv = (np.concatenate(a) for a in (fr, fc, fv))
-        pr, pc, pv, pj = (np.concatenate(a) for a in (pr, pc, pv, pj))
-        p_band = int(max((fr - fc).max(initial=0), (pr - pc).max(initial=0)))
-        return {"n": n, "p": p_band, "fixed": (fr, fc, fv), "pad": (pr, pc, pv, pj), "seat_rows": seat_rows,
-                "seat_k": seat_k, "seat_dofs": seat_dofs, "pad_elems": pad_elems, "sleeper": s.number,
-                "kinds": np.array(kinds, np.int64), "plate_of": np.array(owner, np.int64), "y": np.array(ypos),
-                "y_nodes": y, "sleeper_dof": sleeper_dof, "plate_dof": plate_dof}
-
-    def _pad_elements(self, slices) -> None:
-        """Flat arrays of pad elements for the gradient kernel."""
-        slice_of, plate_of, dp, ds, mats = [], [], [], [], []
-        for si, sl in enumerate(slices):
-            for j, a, b, m in sl["pad_elems"]:
-                slice_of.append(si)
-                plate_of.append(j)
-                dp.append(a)
-                ds.append(b if b is not None else np.full(4, -1))
-                mats.append(m)
-        self.pe_slice = np.array(slice_of, np.int64)
-        self.pe_plate = np.array(plate_of, np.int64)
-        self.pe_plate_dofs = np.array(dp, np.int64)
-        self.pe_sleeper_dofs = np.array(ds, np.int64)
-        self.pe_matrix = np.array(mats)
+    def _rail_band(self) -> None:
+        """The rails' band without the supports; its half-width also covers every chain's seat pairs."""
+        lower = self._rail_entries.lower()
+        seat_span = max(int(c.seat_dofs.max() - c.seat_dofs.min()) for c in self.chains)
+        self.rail_p = int(max((lower.rows - lower.cols).max(), seat_span))
+        self.rail_base = np.zeros((self.n_rail_dof, self.rail_p + 1))
+        np.add.at(self.rail_base, (lower.cols, lower.rows - lower.cols), lower.values)
 
     def _check_supported(self) -> None:
         """Every rail node must be tied to a sleeper within the rail's own length or through a joint."""
         supported = np.zeros(self.n_rail_dof, bool)
-        for sl in self.slices:
-            supported[np.asarray(sl["seat_dofs"])] = True
+        supported[self.seat_dof] = True
         for i, r in enumerate(self.layout.rails):
             if not supported[self.dof_w[i]].any():
                 raise InputError(f"rail '{r.name}' rests on no plate: the model would be singular",
@@ -347,53 +339,35 @@ class ReducedModel:
         DOFs: the rail's y at x), sleeper (number, -1 for rail DOFs), plate (index, -1 if none), rail
         (index, -1 if none); and `slice_offset` (first DOF of each chain). The dynamics builds on it."""
         k = self.k0 if k is None else self._design(k)
-        r, c, v = self._rail_coo
-        rows, cols, vals = [r], [c], [v]
-        offsets = np.zeros(len(self.slices), np.int64)
+        parts = [self._rail_entries]
+        offsets = self.n_rail_dof + self.chain_starts[:-1]
+        for n, c in zip(offsets, self.chains):
+            rows = c.seat_rows + n
+            parts += [c.fixed.mirrored().shifted(n), c.pad.scaled(k[c.pad_plate]).mirrored().shifted(n),
+                      Coo(np.concatenate([rows, c.seat_dofs, c.seat_dofs]),
+                          np.concatenate([c.seat_dofs, rows, c.seat_dofs]),
+                          np.concatenate([-c.seat_k, -c.seat_k, c.seat_k]))]
+        info = self._dof_info()
+        info["slice_offset"] = offsets
+        return Coo.join(parts).csr(len(info["kind"])), info
+
+    def _dof_info(self) -> dict[str, np.ndarray]:
+        """Per DOF of assemble_sparse: kind, x (m), y (m), sleeper, plate and rail (see there)."""
         n = self.n_rail_dof
-        kind = [np.tile([DOF_RAIL_W, DOF_RAIL_THETA], n // 2)]
-        xs = [np.zeros(n)]
-        ys = [np.zeros(n)]
-        sleeper = [np.full(n, -1)]
-        plate = [np.full(n, -1)]
-        rail_of = np.full(n, -1)
-        L = self.layout
-        sx = L.sleeper_x
+        x, y, rail = np.zeros(n), np.zeros(n), np.full(n, -1)
+        sx = self.layout.sleeper_x
         for i, ks in enumerate(self.node_pos):
             d = self.dof_w[i]
-            xs[0][d] = xs[0][d + 1] = self.grid[ks]
-            yy = L.rails[i].y_at(self.grid[ks], sx)
-            ys[0][d] = ys[0][d + 1] = yy
-            rail_of[d] = rail_of[d + 1] = i
-        rails = [rail_of]
-        for si, sl in enumerate(self.slices):
-            offsets[si] = n
-            fr, fc, fv = sl["fixed"]
-            pr, pc, pv, pj = sl["pad"]
-            for rr, cc, vv in ((fr, fc, fv), (pr, pc, pv * k[pj])):
-                off = rr != cc
-                rows += [rr + n, cc[off] + n]
-                cols += [cc + n, rr[off] + n]
-                vals += [vv, vv[off]]
-            seat_rows = np.asarray(sl["seat_rows"]) + n
-            seat_dofs = np.asarray(sl["seat_dofs"])
-            kk = np.asarray(sl["seat_k"])
-            rows += [seat_rows, seat_dofs, seat_dofs]
-            cols += [seat_dofs, seat_rows, seat_dofs]
-            vals += [-kk, -kk, kk]
-            m = sl["n"]
-            kind.append(sl["kinds"])
-            xs.append(np.full(m, sx[sl["sleeper"]]))
-            ys.append(sl["y"])
-            sleeper.append(np.full(m, sl["sleeper"]))
-            plate.append(sl["plate_of"])
-            rails.append(np.full(m, -1))
-            n += m
-        K = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
-        info = {"kind": np.concatenate(kind), "x": np.concatenate(xs), "y": np.concatenate(ys),
-                "sleeper": np.concatenate(sleeper), "plate": np.concatenate(plate), "rail": np.concatenate(rails),
-                "slice_offset": offsets}
-        return K, info
+            x[d] = x[d + 1] = self.grid[ks]
+            y[d] = y[d + 1] = self.layout.rails[i].y_at(self.grid[ks], sx)
+            rail[d] = rail[d + 1] = i
+        cs = self.chains
+        return {"kind": np.concatenate([np.tile([DOF_RAIL_W, DOF_RAIL_THETA], n // 2)] + [c.dofs.kind for c in cs]),
+                "x": np.concatenate([x] + [np.full(c.n, sx[c.sleeper]) for c in cs]),
+                "y": np.concatenate([y] + [c.dofs.y for c in cs]),
+                "sleeper": np.concatenate([np.full(n, -1)] + [np.full(c.n, c.sleeper) for c in cs]),
+                "plate": np.concatenate([np.full(n, -1)] + [c.dofs.plate_of for c in cs]),
+                "rail": np.concatenate([rail] + [np.full(c.n, -1) for c in cs])}
 
     # ---- per design --------------------------------------------------------------------------------
     def _design(self, k) -> np.ndarray:
@@ -404,54 +378,32 @@ class ReducedModel:
             raise ValueError("pad moduli must be > 0")
         return k
 
-    def factor(self, k):
-        """Condense every sleeper and factor the rail band for pad moduli k (N/m per m)."""
+    def factor(self, k) -> Condensation:
+        """Condense every sleeper and factor the rail band for pad moduli k (N/m per m): the Condensation
+        with `rail` the LDL^T factor of the condensed rail band."""
         k = self._design(k)
-        bands = (self.slice_base + self.pad_map @ k).reshape(len(self.slices), self.p_max + 1, self.n_max)
-        rail = self.rail_base.copy()
-        X = np.zeros((len(self.slices), self.n_max, self.seat_max))
-        status = _condense(bands, self.n_int, self.seat_rows, self.seat_k, self.n_seat, self.seat_dofs, rail, X)
-        if status >= 0:
-            raise InputError(f"sleeper {self.slices[status]['sleeper']}: its plates and sleeper are not "
-                             "restrained (singular support)", source=self.layout.source)
-        info = ldl_banded(rail)
+        chains = (self.chain_base + self.pad_map @ k).reshape(-1, self.chain_width)
+        try:
+            cond = condense(chains, self.chain_starts, self.seat_ptr, self.seat_row, self.seat_dof, -self.seat_k,
+                            self.rail_base.copy(), self.seat_k)
+        except SingularChain as e:
+            raise InputError(f"sleeper {self.chains[e.chain].sleeper}: its plates and sleeper are not "
+                             "restrained (singular support)", source=self.layout.source) from None
+        info = ldl_banded(cond.rail)
         if info < 0:
             d = -1 - info
             raise InputError(f"the track is not supported near x = {self._dof_x(d):.3f} m: the stiffness "
                              "matrix is singular there", source=self.layout.source)
-        return rail, X
+        return cond
 
     def _dof_x(self, dof: int) -> float:
         o = self.outputs
         j = np.argmin(np.abs(o.dof - (dof - dof % 2)))
         return float(o.x[j])
 
-    def seat_stiffness(self, k) -> list[np.ndarray]:
-        """Per sleeper (model order) the condensed support matrix S (N/m) at its rail seats: the stiffness
-        that its plates, pads, sleeper and ballast offer the rails there."""
-        k = self._design(k)
-        bands = (self.slice_base + self.pad_map @ k).reshape(len(self.slices), self.p_max + 1, self.n_max)
-        out = []
-        for si in range(len(self.slices)):
-            m = int(self.n_seat[si])
-            local = np.zeros((m, m))  # band storage of an m x m matrix: local[d, c] = S[c + d, c]
-            X = np.zeros((1, self.n_max, self.seat_max))
-            seats = np.arange(m, dtype=np.int64)[::-1][None, :]  # decreasing, so that band offsets are >= 0
-            seats = np.pad(seats, ((0, 0), (0, self.seat_max - m)))
-            _condense(bands[si:si + 1], self.n_int[si:si + 1], self.seat_rows[si:si + 1], self.seat_k[si:si + 1],
-                      self.n_seat[si:si + 1], seats, local, X)
-            S = np.zeros((m, m))
-            for a in range(m):
-                for c in range(m):
-                    ia, ic = m - 1 - a, m - 1 - c
-                    S[a, c] = local[abs(ia - ic), min(ia, ic)]
-            out.append(S)
-        return out
-
     def compliance(self, k) -> np.ndarray:
         """Compliance 1/K (m/N) at every output point for pad moduli k."""
-        rail, _ = self.factor(k)
-        zt = selected_inverse(rail, self.rail_p)
+        zt = selected_inverse(self.factor(k).rail, self.rail_p)
         return zt[self.outputs.dof, 0]
 
     def window_dofs(self) -> int:
@@ -465,9 +417,9 @@ class ReducedModel:
 
     def compliance_gradient(self, k):
         """(compliance c (n_out,), dc/dk (n_out, n_plates)) by the adjoint, within the gradient window."""
-        rail, X = self.factor(k)
+        cond = self.factor(k)
         w = self.window_dofs()
-        zt = selected_inverse(rail, w)
+        zt = selected_inverse(cond.rail, w)
         c = zt[self.outputs.dof, 0]
         # certificate: the largest influence at the window's edge relative to the local compliance; the
         # dropped gradient terms are its square and below
@@ -476,73 +428,47 @@ class ReducedModel:
         self.gradient_truncation = float(edge.max() ** 2) if edge.size else 0.0
         grad = np.zeros((len(c), self.n_plates))
         out_order = np.argsort(self.outputs.dof)
-        _gradient(zt, X, self.seat_dofs, self.n_seat, self.pe_slice, self.pe_plate, self.pe_plate_dofs,
+        _gradient(zt, cond.X, self.seat_ptr, self.seat_dof, self.pe_chain, self.pe_plate, self.pe_plate_dofs,
                   self.pe_sleeper_dofs, self.pe_matrix, self.outputs.dof[out_order], out_order, w, grad)
         return c, grad
 
 
 @njit(cache=True)
-def _condense(bands, n_int, seat_rows, seat_k, n_seat, seat_dofs, rail, X):
-    """Condense each sleeper chain onto its rail seats: S = diag(k) - k k^T G[rows, rows], added into the
-    rail band; X = K_ii^-1 K_ir kept for the gradient. Returns -1, or the index of a singular slice."""
-    ns = bands.shape[0]
-    for s in range(ns):
-        n = n_int[s]
-        m = n_seat[s]
-        ab = bands[s, :, :n].copy()
-        if ldl_banded(ab) < 0:
-            return s
-        b = np.zeros((n, m))
-        for a in range(m):
-            b[seat_rows[s, a], a] = -seat_k[s, a]
-        solve_ldl_banded(ab, b)
-        X[s, :n, :m] = b
-        for a in range(m):
-            da = seat_dofs[s, a]
-            for c in range(m):
-                dc = seat_dofs[s, c]
-                if da >= dc:
-                    val = seat_k[s, a] * b[seat_rows[s, a], c]
-                    if a == c:
-                        val += seat_k[s, a]
-                    rail[da - dc, dc] += val
-    return -1
-
-
-@njit(cache=True)
-def _gradient(zt, X, seat_dofs, n_seat, pe_slice, pe_plate, pe_pd, pe_sd, pe_m, out_dofs_sorted, out_order,
+def _gradient(zt, X, seat_ptr, seat_dof, pe_chain, pe_plate, pe_pd, pe_sd, pe_m, out_dofs_sorted, out_order,
               w, grad):
     """grad[i, j] = dc_i/dk_j = -u_seat^T Q_j u_seat with Q_j = sum over plate j's pad elements of
-    r^T M r, r = relative displacement (plate - sleeper) per unit seat displacement."""
-    n_pe = pe_slice.shape[0]
+    r^T M r, r = relative displacement (plate - sleeper) per unit seat displacement (X: the condensation's
+    columns, one per seat)."""
+    n_pe = pe_chain.shape[0]
     e = 0
     while e < n_pe:
-        s = pe_slice[e]
+        s = pe_chain[e]
         j = pe_plate[e]
-        m = n_seat[s]
+        c0 = seat_ptr[s]
+        m = seat_ptr[s + 1] - c0
         Q = np.zeros((m, m))
         while e < n_pe and pe_plate[e] == j:
             r = np.zeros((4, m))
             for q in range(4):
                 for a in range(m):
-                    v = X[s, pe_pd[e, q], a]
+                    v = X[c0 + a, pe_pd[e, q]]
                     if pe_sd[e, q] >= 0:
-                        v -= X[s, pe_sd[e, q], a]
+                        v -= X[c0 + a, pe_sd[e, q]]
                     r[q, a] = v
             Q += r.T @ pe_m[e] @ r
             e += 1
-        lo = seat_dofs[s, 0]
-        hi = seat_dofs[s, 0]
+        lo = seat_dof[c0]
+        hi = seat_dof[c0]
         for a in range(m):
-            lo = min(lo, seat_dofs[s, a])
-            hi = max(hi, seat_dofs[s, a])
+            lo = min(lo, seat_dof[c0 + a])
+            hi = max(hi, seat_dof[c0 + a])
         start = np.searchsorted(out_dofs_sorted, hi - w)
         stop = np.searchsorted(out_dofs_sorted, lo + w, side="right")
         u = np.zeros(m)
         for t in range(start, stop):
             di = out_dofs_sorted[t]
             for a in range(m):
-                da = seat_dofs[s, a]
+                da = seat_dof[c0 + a]
                 if da >= di:
                     u[a] = zt[di, da - di]
                 else:

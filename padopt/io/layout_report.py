@@ -6,10 +6,12 @@ spacer-block stiffness in kN/mm.
 """
 from __future__ import annotations
 
+import sys
 from collections import Counter
 from collections.abc import Iterable
 from pathlib import Path
 
+from padopt.layout.load import load_layout
 from padopt.layout.model import ROLE_ORDER, Layout
 
 _ND = 6  # decimals kept for lengths in the summary (um): removes binary round-off noise
@@ -17,14 +19,6 @@ _ND = 6  # decimals kept for lengths in the summary (um): removes binary round-o
 
 def _m(value: float) -> float:
     return round(float(value), _ND)
-
-
-def _as_layout(layout: Layout | str | Path) -> Layout:
-    if isinstance(layout, Layout):
-        return layout
-    from padopt.layout.load import load_layout
-
-    return load_layout(layout)
 
 
 # ---- sleeper-number ranges ----------------------------------------------------------------------
@@ -63,7 +57,7 @@ def plate_kind_sleepers(layout: Layout) -> dict[str, list[list[int]]]:
 
 def layout_summary(layout: Layout | str | Path) -> dict:
     """The layout's make-up as plain data (JSON-serialisable); see the module docstring for units."""
-    layout = _as_layout(layout)
+    layout = load_layout(layout)
     sleepers = layout.sleepers
     turnout = layout.turnout_sleepers()
     lengths = [s.length for s in sleepers]
@@ -140,40 +134,30 @@ def _nearest_sleepers(layout: Layout, x: float) -> str:
     return "/".join(str(v) for v in (before[-1:] + after[:1]))
 
 
-def format_summary(layout: Layout | str | Path) -> str:
-    """The layout summary as readable terminal text."""
-    layout = _as_layout(layout)
-    d = layout_summary(layout)
-    out: list[str] = []
-    w = out.append
-    w(f"Layout {d['name']}: {d['description']}")
-    if d["source"]:
-        w(f"  file: {d['source']}")
-    w("")
-
-    # sleepers
-    w("Sleepers")
+def _sleeper_lines(layout: Layout, d: dict) -> list[str]:
     lo, hi = d["sleeper_numbers"]
-    w(f"  {d['model_sleepers']} sleepers in the model, numbers {lo} to {hi}, pitch {d['pitch_m']:.3f} m")
+    out = ["Sleepers",
+           f"  {d['model_sleepers']} sleepers in the model, numbers {lo} to {hi}, pitch {d['pitch_m']:.3f} m"]
     tn = d["turnout_sleeper_numbers"]
-    w(f"  turnout {d['turnout_front_m']:.3f} to {d['turnout_rear_m']:.3f} m (length {d['length_m']:.3f} m): "
-      f"{d['turnout_sleepers']} sleepers" + (f", numbers {tn[0]}-{tn[1]}" if tn else ""))
+    out.append(f"  turnout {d['turnout_front_m']:.3f} to {d['turnout_rear_m']:.3f} m (length {d['length_m']:.3f} m): "
+               f"{d['turnout_sleepers']} sleepers" + (f", numbers {tn[0]}-{tn[1]}" if tn else ""))
     turnout_lengths = [s.length for s in layout.turnout_sleepers()]
-    w(f"  sleeper length {_length_span(d['sleeper_length_range_m'])}"
-      + (f" (turnout {_length_span([min(turnout_lengths), max(turnout_lengths)])})" if turnout_lengths else ""))
+    out.append(f"  sleeper length {_length_span(d['sleeper_length_range_m'])}"
+               + (f" (turnout {_length_span([min(turnout_lengths), max(turnout_lengths)])})"
+                  if turnout_lengths else ""))
     fixed = [s.number for s in layout.sleepers if s.fixed]
     if fixed:
-        w(f"  held still (rigid foundation): {format_ranges(fixed)}")
+        out.append(f"  held still (rigid foundation): {format_ranges(fixed)}")
     by_len: dict[float, list[int]] = {}
     for s in layout.sleepers:
         by_len.setdefault(round(s.length, 3), []).append(s.number)
     if len(by_len) > 1:
-        w("  sleepers by length: " + "; ".join(f"{ln:.2f} m: {format_ranges(ns)}"
-                                               for ln, ns in sorted(by_len.items())))
-    w("")
+        out.append("  sleepers by length: " + "; ".join(f"{ln:.2f} m: {format_ranges(ns)}"
+                                                        for ln, ns in sorted(by_len.items())))
+    return out
 
-    # rails
-    w("Rails")
+
+def _rail_lines(layout: Layout, d: dict) -> list[str]:
     rows = []
     for r, rail in zip(d["rails"], layout.rails):
         seats = rail.seat_sleepers
@@ -183,29 +167,30 @@ def format_summary(layout: Layout | str | Path) -> str:
                      format_ranges([n for n, f in zip(seats, rail.seat_fastened) if not f])
                      if r["unfastened_seats"] else "-",
                      r["joined_to"] or "-"])
-    out += _table(["rail", "role", "section", "from (m)", "to (m)", "length (m)", "y from (m)", "y to (m)",
-                   "on sleepers", "on slide plates", "joined to"], rows, right={3, 4, 5, 6, 7})
-    w("")
+    return ["Rails"] + _table(["rail", "role", "section", "from (m)", "to (m)", "length (m)", "y from (m)", "y to (m)",
+                               "on sleepers", "on slide plates", "joined to"], rows, right={3, 4, 5, 6, 7})
 
-    # plates
-    w(f"Plates ({len(layout.plates)})")
+
+def _rail_count(plates: list[dict]) -> str:
+    """How many rails the plates carry: "2", or "1-2" if they differ."""
+    counts = {len(p["rails"]) for p in plates}
+    return str(counts.pop()) if len(counts) == 1 else f"{min(counts)}-{max(counts)}"
+
+
+def _plate_lines(layout: Layout, d: dict) -> list[str]:
     kind_sleepers = d["plate_kind_sleepers"]
-    kinds = sorted(d["plates_by_kind"], key=lambda k: (k != "single", _kind_order(k)))
     rows = []
-    for kind in kinds:
+    for kind in sorted(d["plates_by_kind"], key=lambda k: (k != "single", _kind_order(k))):
         plates = [p for p in d["plates"] if p["kind"] == kind]
         lengths = [p["length_m"] for p in plates]
-        moduli = [p["pad_modulus_kN_per_mm_per_m"] for p in plates]
         ranges = ", ".join(f"{a}-{b}" if a != b else str(a) for a, b in kind_sleepers[kind]) \
             if kind != "single" else "(all other seats)"
-        rows.append([kind, str(len(plates)), str(len(plates[0]["rails"])) if len({len(p["rails"]) for p in plates}) == 1
-                     else "-".join(str(n) for n in (min(len(p["rails"]) for p in plates),
-                                                     max(len(p["rails"]) for p in plates))),
-                     f"{min(lengths):.3f}-{max(lengths):.3f}", _span(moduli), ranges])
+        rows.append([kind, str(len(plates)), _rail_count(plates), f"{min(lengths):.3f}-{max(lengths):.3f}",
+                     _span([p["pad_modulus_kN_per_mm_per_m"] for p in plates]), ranges])
+    out = [f"Plates ({len(layout.plates)})"]
     out += _table(["kind", "count", "rails", "plate length (m)", "pad modulus ((kN/mm)/m)", "sleepers"], rows,
                   right={1, 2})
-    w("")
-    w("  plates by number of rails sharing them:")
+    out += ["", "  plates by number of rails sharing them:"]
     rows = []
     for n, count in d["plates_by_rail_count"].items():
         plates = [p for p in d["plates"] if len(p["rails"]) == int(n)]
@@ -215,37 +200,46 @@ def format_summary(layout: Layout | str | Path) -> str:
             sl = [p["sleeper"] for p in plates if p["kind"] == kind]
             detail.append(f"{kind} x{kinds_n[kind]}" + (f" on {format_ranges(sl)}" if kind != "single" else ""))
         rows.append([n, str(count), "; ".join(detail)])
-    out += _table(["rails", "plates", "kinds (sleepers)"], rows, right={0, 1})
-    w("")
+    return out + _table(["rails", "plates", "kinds (sleepers)"], rows, right={0, 1})
 
-    # spacer blocks
-    w(f"Spacer blocks ({len(d['spacer_blocks'])})")
+
+def _block_and_panel_lines(layout: Layout, d: dict) -> list[str]:
+    out = [f"Spacer blocks ({len(d['spacer_blocks'])})"]
     if d["spacer_blocks"]:
         rows = [[f"{b['x_m']:.3f}", _nearest_sleepers(layout, b["x_m"]), " + ".join(b["rails"]),
                  f"{b['stiffness_kN_per_mm']:g}"] for b in d["spacer_blocks"]]
         out += _table(["x (m)", "sleepers", "rails", "stiffness (kN/mm)"], rows, right={0})
     else:
-        w("  none")
-    w("")
-
-    # panels
-    w("Panels")
+        out.append("  none")
+    out += ["", "Panels"]
     if d["panels"]:
         rows = [[name, f"{a}-{b}", str(b - a + 1), f"{d['panel_ranges_m'][name][0]:.3f}",
                  f"{d['panel_ranges_m'][name][1]:.3f}"] for name, (a, b) in d["panels"].items()]
         out += _table(["panel", "sleepers", "count", "from (m)", "to (m)"], rows, right={2, 3, 4})
     else:
-        w("  none")
-    w("")
+        out.append("  none")
+    return out
 
-    # routes
-    w("Routes (rail carrying each side, x from-to in m)")
+
+def _route_lines(d: dict) -> list[str]:
+    out = ["Routes (rail carrying each side, x from-to in m)"]
     for name, route in d["routes"].items():
-        w(f"  {name}")
+        out.append(f"  {name}")
         for side in ("stock", "inner"):
             segs = "  ->  ".join(f"{s['rail']} ({s['from_m']:.3f} to {s['to_m']:.3f})" for s in route[side])
-            w(f"    {side:<6} {segs}")
-    return "\n".join(out)
+            out.append(f"    {side:<6} {segs}")
+    return out
+
+
+def format_summary(layout: Layout | str | Path) -> str:
+    """The layout summary as readable terminal text."""
+    layout = load_layout(layout)
+    d = layout_summary(layout)
+    out = [f"Layout {d['name']}: {d['description']}"] + ([f"  file: {d['source']}"] if d["source"] else []) + [""]
+    for part in (_sleeper_lines(layout, d), _rail_lines(layout, d), _plate_lines(layout, d),
+                 _block_and_panel_lines(layout, d)):
+        out += part + [""]
+    return "\n".join(out + _route_lines(d))
 
 
 def _kind_order(kind: str) -> tuple:
@@ -263,6 +257,4 @@ def _span(values: list[float]) -> str:
 
 
 if __name__ == "__main__":  # python -m padopt.io.layout_report [layout]
-    import sys
-
     print(format_summary(sys.argv[1] if len(sys.argv) > 1 else "cn18"))

@@ -7,26 +7,51 @@ to the main centreline at x_T, continued by its tangent at the crossing angle al
 turnout centre (where that tangent meets the main centreline) lies FRONT_LENGTH from the front. Every rail
 line is a parallel offset of one of the two centrelines. Values not published are named assumptions (the
 ASSUMPTIONS table, repeated in the file and docs/assumptions.md); only those are calibrated.
+
+`build` gives the Layout with every value rounded to the precision the file states (0.1 mm for x,
+0.01 mm for y, 1 N/mm for springs), so that the built Layout and the loaded file are the same.
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import brentq
 
-# ---- published design values (reference section 1 and 7) ------------------------------------------------
-GAUGE = 1.435  # m
+from padopt.layout.export import layout_to_toml
+from padopt.layout.model import (
+    BeamSection,
+    Layout,
+    Plate,
+    Rail,
+    RailSection,
+    Route,
+    RouteSegment,
+    SectionProfile,
+    Sleeper,
+    SpacerBlock,
+)
+from padopt.layout.plain import (
+    BALLAST_MODULUS,
+    GAUGE,
+    HEAD_HALF,
+    PLAIN_FASTENER,
+    RAIL_PAD,
+    SLEEPER_LENGTH,
+    plate_pad_for_fastener,
+)
+from padopt.layout.units import UNITS
+
+# ---- published design values (reference section 1 and 7; the track values in padopt.layout.plain) --------
 FRONT_LENGTH = 31.729  # m, front of turnout to turnout centre
 TOTAL_LENGTH = 69.0  # m
 LEAD_RADIUS = 1100.0  # m, diverging centreline
 CROSSING_NUMBER = 18.0  # crossing 1:18
 N_SLEEPERS = 115
 PITCH = 0.6  # m
-RAIL_PAD = 200e6  # N/m, reference Table 1 / section 2.2
 ORIGINAL_PAD_MODULUS = 100e6  # N/m per m, reference section 2.2
-BALLAST_MODULUS = 107e6  # N/m per m, reference section 2.2
-PLAIN_FASTENER = 50e6  # N/m, ordinary track, reference section 2.3
 
 # ---- named assumptions (calibratable; keep few) -----------------------------------------------------------
 ASSUMPTIONS = {
@@ -72,16 +97,11 @@ ASSUMPTIONS = {
                          "(steel contact, far stiffer than the 200 kN/mm rail pad; calibrated)",
 }
 
-# the parameters behind the assumptions; calibration changes these and regenerates the file
-INITIAL_PARAMETERS = {  # the first guesses, before calibration
-    "standard_plate_length_m": 0.40,  # A4
-    "plate_thickness_m": 0.040,  # A5
-    "sleeper_height_m": 0.22,  # A6
-    "slide_contact_stiffness_kN_per_mm": 200.0,  # A15: first guess, as a rail pad
-    "heel_block_stiffness_kN_per_mm": 5000.0,  # A8: first guess, as the other blocks
-}
-# calibrated against the reference's Figure 4 levels and peaks (padopt/data/targets/xu2016_figure4.csv) with
-# `padopt calibrate cn18 --target padopt/data/targets/xu2016_figure4.csv -o padopt/data/cn18.toml`
+# the parameters behind the assumptions (their first guesses, before calibration, are
+# padopt.calibrate.parameters.DEFAULTS); calibrated against the reference's Figure 4 levels and peaks
+# (padopt/data/targets/xu2016_figure4.csv) with
+# `padopt calibrate cn18 --target padopt/data/targets/xu2016_figure4.csv -o cn18_calibrated.toml`; the fitted
+# values are copied here (and into PROVENANCE) and the file regenerated
 DEFAULT_PARAMETERS = {
     "standard_plate_length_m": 0.5,  # A4, at its upper bound
     "plate_thickness_m": 0.08,  # A5, at its upper bound
@@ -89,8 +109,9 @@ DEFAULT_PARAMETERS = {
     "slide_contact_stiffness_kN_per_mm": 5000.0,  # A15, at its upper bound (steel contact)
     "heel_block_stiffness_kN_per_mm": 219.208,  # A8
 }
-PROVENANCE = ('calibrated by `padopt calibrate` against xu2016_figure4.csv: standard_plate_length_m = 0.5, plate_thickness_m = 0.08, sleeper_height_m = 0.26, slide_contact_stiffness_kN_per_mm = 5000, heel_block_stiffness_kN_per_mm = 219.2; rms 20.40 % -> 8.38 % over the fitted targets')
-HEAD_HALF = 0.0365  # A2
+PROVENANCE = ('calibrated by `padopt calibrate` against xu2016_figure4.csv: standard_plate_length_m = 0.5, '
+              'plate_thickness_m = 0.08, sleeper_height_m = 0.26, slide_contact_stiffness_kN_per_mm = 5000, '
+              'heel_block_stiffness_kN_per_mm = 219.2; rms 20.40 % -> 8.38 % over the fitted targets')
 SWITCH_MIN_CENTRE_DISTANCE = 0.10  # A3
 WING_FLANGEWAY = 0.045  # A10
 CHECK_CENTRE_DISTANCE = 0.1135  # A13
@@ -102,10 +123,71 @@ SWITCH_SLIDE_LAST_SLEEPER = 40  # A10
 CLOSURE_END_X = 55.5  # A10
 WING_END_X = 68.4  # A10
 POINT_SLIDE_LAST_SLEEPER = 106  # A10
+LONG_SHORT_BLOCK_X = 62.4  # A8, A12: the first long-short spacer block, where the diverging inner rail changes
 SPACER_BLOCK_STIFFNESS = 5000e6  # A8
 SLEEPER_OVERHANG = 0.546  # A7
 SLEEPER_LEFT_END = 1.3  # A7
+SLEEPER_MIN_LENGTH = SLEEPER_LENGTH  # A7: at least a plain-track sleeper
 APPROACH_SLEEPERS = 25  # 15 m of plain track before and after
+PANELS = {"switch": (1, 58), "closure": (59, 92), "crossing": (93, 115)}  # A9
+DESCRIPTION = "Chinese No. 18 high-speed turnout, 115 sleepers at 0.6 m, R 1100 m, crossing 1:18"
+
+
+def _cm2(v):
+    return v * UNITS["cm2"][1]
+
+
+def _cm4(v):
+    return v * UNITS["cm4"][1]
+
+
+STEEL_YOUNG_MODULUS = 206.0 * UNITS["GPa"][1]  # Pa, reference section 2.2 (rails and base plates)
+
+
+def _rail_section(name, area_cm2, height_mm, inertia_vertical_cm4, inertia_lateral_cm4, torsion_cm4,
+                  mass_kg_per_m) -> RailSection:
+    """A steel rail section from its table values (reference Table 1); torsion and shear area assumed."""
+    return RailSection(name, _cm2(area_cm2), height_mm * UNITS["mm"][1], _cm4(inertia_vertical_cm4),
+                       _cm4(inertia_lateral_cm4), _cm4(torsion_cm4), shear_area_factor=0.4,
+                       young_modulus=STEEL_YOUNG_MODULUS, poisson=0.3, mass_per_length=mass_kg_per_m)
+
+
+RAIL_SECTIONS = {  # reference Table 1; CN60 mass from Zhai, Wang & Lin 2004, the others steel 7850 kg/m3 x area
+    "CN60": _rail_section("CN60", 77.45, 176.0, 3217.0, 524.0, 215.0, 60.64),
+    "CN60AT": _rail_section("CN60AT", 104.2, 152.0, 2500.0, 906.0, 400.0, 81.8),  # switch and point rails
+    "CHECK": _rail_section("CHECK", 65.8, 152.0, 2037.0, 377.0, 150.0, 51.7),  # sliced-channel check rail
+}
+
+
+def sleeper_section(height_m: float) -> BeamSection:
+    """C60 concrete sleeper (reference section 2.2) 0.26 m wide, `height_m` deep (assumption A6)."""
+    return BeamSection("concrete", 0.26, height_m, 36.5 * UNITS["GPa"][1], 0.15, 2500.0)
+
+
+def plate_section(thickness_m: float) -> BeamSection:
+    """Steel base plate (reference section 2.2) 0.18 m wide, `thickness_m` thick (assumption A5)."""
+    return BeamSection("iron", 0.18, thickness_m, STEEL_YOUNG_MODULUS, 0.3, 7850.0)
+
+
+# ---- the precision the file states ------------------------------------------------------------------------
+def _x(v: float) -> float:
+    """A position along the track or a length (m), to 0.1 mm."""
+    return round(float(v), 4)
+
+
+def _y(v: float) -> float:
+    """A lateral position (m), to 0.01 mm."""
+    return round(float(v), 5)
+
+
+def _spring(k: float) -> float:
+    """A spring stiffness (N/m), to 1 N/mm."""
+    return round(k / 1e6, 3) * 1e6
+
+
+def _modulus(k: float) -> float:
+    """A pad modulus (N/m per m), to 0.1 (N/mm)/m."""
+    return round(k / 1e6, 4) * 1e6
 
 
 @dataclass(frozen=True)
@@ -175,14 +257,37 @@ class Geometry:
         return self.gauge / 2 - self.left_diverging_gauge(x)
 
 
-def _solve(f, lo, hi):
-    from scipy.optimize import brentq
-
+def _solve(f, lo: float, hi: float) -> float:
     return float(brentq(f, lo, hi))
 
 
-def rail_lines(geo: Geometry):
-    """Centre-line functions y(x) (m) and extents of every rail."""
+@dataclass(frozen=True)
+class RailLine:
+    """One rail's centreline y(x) (m) from x_start to x_end (m)."""
+
+    name: str
+    role: str
+    section: str
+    x_start: float
+    x_end: float
+    y: Callable[[np.ndarray], np.ndarray]
+    joined_to: str = ""
+
+
+@dataclass(frozen=True)
+class Marks:
+    """The geometry's landmarks (m along the main line), derived, for information and the routes."""
+
+    x_tangent: float  # switch toe
+    crossing_x: float  # the rails cross
+    throat_x: float
+    short_point_x: float  # short point rail from
+    switch_transfer_x: float  # load transfer to the switch rail (A12)
+    point_transfer_x: float  # load transfer to the point rail (A12)
+
+
+def rail_lines(geo: Geometry) -> tuple[tuple[RailLine, ...], Marks]:
+    """Centre-line functions y(x) (m) and extents of every rail, and the geometry's marks."""
     g, h = geo.gauge, HEAD_HALF
     xt = geo.x_tangent
     x0 = -APPROACH_SLEEPERS * PITCH
@@ -225,25 +330,24 @@ def rail_lines(geo: Geometry):
         return curved_stock(x) + CHECK_CENTRE_DISTANCE
 
     s85, s98 = (85 - 0.5) * PITCH, (98 - 0.5) * PITCH
-    # name, role, section, x_start, x_end, y(x), joined_to
-    lines = [
-        ("straight_stock", "stock", "CN60", x0, x1, straight_stock, ""),
-        ("curved_stock", "stock", "CN60", x0, x1, curved_stock, ""),
-        ("straight_switch", "switch", "CN60AT", xt, SWITCH_HEEL_X, straight_switch, ""),
-        ("curved_switch", "switch", "CN60AT", xt, SWITCH_HEEL_X, curved_switch, ""),
-        ("straight_closure", "closure", "CN60", SWITCH_HEEL_X, CLOSURE_END_X, main_right, "straight_switch"),
-        ("curved_closure", "closure", "CN60", SWITCH_HEEL_X, CLOSURE_END_X, left_running, "curved_switch"),
-        ("right_wing", "wing", "CN60", CLOSURE_END_X, WING_END_X, right_wing, "straight_closure"),
-        ("left_wing", "wing", "CN60", CLOSURE_END_X, WING_END_X, left_wing, "curved_closure"),
-        ("long_point", "point", "CN60AT", xc, TOTAL_LENGTH, main_right, ""),
-        ("short_point", "point", "CN60AT", x_short, TOTAL_LENGTH, left_running, ""),
-        ("check_rail", "check", "CHECK", s85 - PITCH / 2, s98 + PITCH / 2, check_rail, ""),
-        ("rear_main_right", "plain", "CN60", TOTAL_LENGTH, x1, main_right, "long_point"),
-        ("rear_diverging_left", "plain", "CN60", TOTAL_LENGTH, x1, left_running, "short_point"),
-    ]
-    marks = {"x_tangent": xt, "crossing_x": xc, "throat_x": throat, "short_point_x": x_short,
-             "switch_transfer_x": xt + math.sqrt(2 * (geo.radius + g / 2) * TRANSFER_TOP_WIDTH),
-             "point_transfer_x": _solve(lambda x: float(geo.v_width(x)) - POINT_TRANSFER_TOP_WIDTH, xc, x1)}
+    lines = (
+        RailLine("straight_stock", "stock", "CN60", x0, x1, straight_stock),
+        RailLine("curved_stock", "stock", "CN60", x0, x1, curved_stock),
+        RailLine("straight_switch", "switch", "CN60AT", xt, SWITCH_HEEL_X, straight_switch),
+        RailLine("curved_switch", "switch", "CN60AT", xt, SWITCH_HEEL_X, curved_switch),
+        RailLine("straight_closure", "closure", "CN60", SWITCH_HEEL_X, CLOSURE_END_X, main_right, "straight_switch"),
+        RailLine("curved_closure", "closure", "CN60", SWITCH_HEEL_X, CLOSURE_END_X, left_running, "curved_switch"),
+        RailLine("right_wing", "wing", "CN60", CLOSURE_END_X, WING_END_X, right_wing, "straight_closure"),
+        RailLine("left_wing", "wing", "CN60", CLOSURE_END_X, WING_END_X, left_wing, "curved_closure"),
+        RailLine("long_point", "point", "CN60AT", xc, TOTAL_LENGTH, main_right),
+        RailLine("short_point", "point", "CN60AT", x_short, TOTAL_LENGTH, left_running),
+        RailLine("check_rail", "check", "CHECK", s85 - PITCH / 2, s98 + PITCH / 2, check_rail),
+        RailLine("rear_main_right", "plain", "CN60", TOTAL_LENGTH, x1, main_right, "long_point"),
+        RailLine("rear_diverging_left", "plain", "CN60", TOTAL_LENGTH, x1, left_running, "short_point"),
+    )
+    marks = Marks(x_tangent=xt, crossing_x=xc, throat_x=throat, short_point_x=x_short,
+                  switch_transfer_x=xt + math.sqrt(2 * (geo.radius + g / 2) * TRANSFER_TOP_WIDTH),
+                  point_transfer_x=_solve(lambda x: float(geo.v_width(x)) - POINT_TRANSFER_TOP_WIDTH, xc, x1))
     return lines, marks
 
 
@@ -252,230 +356,216 @@ def sleeper_x(number: int) -> float:
     return (number - 0.5) * PITCH
 
 
-SHARED_PLATES = [  # (first sleeper, last sleeper, rails sharing one plate) from the reference's Table 2
-    (1, 58, ("straight_stock", "curved_switch")),
-    (1, 58, ("curved_stock", "straight_switch")),
-    (80, 92, ("curved_closure", "straight_closure")),
-    (85, 98, ("curved_stock", "check_rail")),
-    (93, 114, ("left_wing", "long_point", "short_point", "right_wing")),
-]
-SWITCH_FICTIVE = {"curved_switch": ("straight_stock", -1), "straight_switch": ("curved_stock", +1)}
+SLEEPER_NUMBERS = tuple(range(1 - APPROACH_SLEEPERS, N_SLEEPERS + APPROACH_SLEEPERS + 1))
 
 
-def build(parameters: dict | None = None) -> dict:
-    """The layout as plain data (SI) plus the marks of the geometry; written to TOML by `to_toml`."""
-    p = {**DEFAULT_PARAMETERS, **(parameters or {})}
-    geo = Geometry()
-    lines, marks = rail_lines(geo)
-    numbers = list(range(1 - APPROACH_SLEEPERS, N_SLEEPERS + APPROACH_SLEEPERS + 1))
-    sxs = {n: sleeper_x(n) for n in numbers}
-    rails = []
-    seat_y = {}
-    for name, role, section, xa, xb, fy, joined in lines:
-        seats = [n for n in numbers if xa <= sxs[n] < xb]  # a joint on a sleeper: the seat is the next rail's
-        ys = [float(fy(sxs[n])) for n in seats]
-        if role == "switch":
-            fastened = [n > SWITCH_SLIDE_LAST_SLEEPER for n in seats]
-        elif role == "point":
-            fastened = [n > POINT_SLIDE_LAST_SLEEPER for n in seats]
-        else:
-            fastened = [True] * len(seats)
-        profile = None
-        if role in ("switch", "point"):
-            ramp = 12.0 if role == "switch" else 6.0
-            profile = {"s": [0.0, ramp], "area_factor": [0.60, 1.0], "inertia_factor": [0.45, 1.0]}
-        rails.append({"name": name, "role": role, "section": section, "x_start": xa, "x_end": xb,
-                      "y_start": float(fy(xa)), "y_end": float(fy(xb)), "seats": seats, "seat_y": ys,
-                      "fastened": fastened, "joined_to": joined, "profile": profile})
-        for n, y in zip(seats, ys):
-            seat_y[(name, n)] = y
+@dataclass(frozen=True)
+class SharedPlates:
+    """Rails that share one plate on the sleepers first..last (inclusive): assumption A4."""
 
-    fastened_at = {(r["name"], n) for r in rails for n, f in zip(r["seats"], r["fastened"]) if f}
+    first: int
+    last: int
+    rails: tuple[str, ...]
+
+
+SHARED_PLATES = (  # from the reference's Table 2
+    SharedPlates(1, 58, ("straight_stock", "curved_switch")),
+    SharedPlates(1, 58, ("curved_stock", "straight_switch")),
+    SharedPlates(80, 92, ("curved_closure", "straight_closure")),
+    SharedPlates(85, 98, ("curved_stock", "check_rail")),
+    SharedPlates(93, 114, ("left_wing", "long_point", "short_point", "right_wing")),
+)
+
+
+@dataclass(frozen=True)
+class Seat:
+    """A rail on a sleeper: its exact lateral position y (m) and whether it is fastened (False: it rests
+    on a slide plate, assumption A10)."""
+
+    rail: str
+    sleeper: int
+    y: float
+    fastened: bool
+
+
+def _seats(line: RailLine) -> tuple[Seat, ...]:
+    """The rail's seats: every sleeper in [x_start, x_end) (a joint on a sleeper: the seat is the next rail's)."""
+    last_slide = {"switch": SWITCH_SLIDE_LAST_SLEEPER, "point": POINT_SLIDE_LAST_SLEEPER}.get(line.role)
+    out = []
+    for n in SLEEPER_NUMBERS:
+        x = sleeper_x(n)
+        if line.x_start <= x < line.x_end:
+            out.append(Seat(line.name, n, float(line.y(x)), last_slide is None or n > last_slide))
+    return tuple(out)
+
+
+def _rail(line: RailLine, seats: tuple[Seat, ...]) -> Rail:
+    profile = None
+    if line.role in ("switch", "point"):  # A11: planed from the tip, full section 12 m (switch) or 6 m behind
+        ramp = 12.0 if line.role == "switch" else 6.0
+        profile = SectionProfile((0.0, ramp), (0.60, 1.0), (0.45, 1.0))
+    return Rail(name=line.name, role=line.role, section=line.section, x_start=_x(line.x_start), x_end=_x(line.x_end),
+                y_start=_y(line.y(line.x_start)), y_end=_y(line.y(line.x_end)),
+                seat_sleepers=tuple(s.sleeper for s in seats), seat_y=tuple(_y(s.y) for s in seats),
+                seat_fastened=tuple(s.fastened for s in seats), joined_to=line.joined_to, profile=profile)
+
+
+def _plate_groups(on: list[Seat], n: int) -> list[list[Seat]]:
+    """The seats on sleeper n grouped by plate: the shared plates of A4, a plate of its own for the rest."""
+    groups = []
+    for shared in SHARED_PLATES:
+        if shared.first <= n <= shared.last:
+            present = [s for name in shared.rails for s in on if s.rail == name]
+            if present:
+                groups.append(present)
+    grouped = {s.rail for grp in groups for s in grp}
+    return groups + [[s] for s in on if s.rail not in grouped]
+
+
+def _plates(seats: dict[str, tuple[Seat, ...]], p: dict) -> tuple[Plate, ...]:
+    """Every plate, sleeper by sleeper; a plate extends half a standard plate length beyond its outer rails."""
+    length = p["standard_plate_length_m"]
     slide = p["slide_contact_stiffness_kN_per_mm"] * 1e6  # A15, N/m
-    half = p["standard_plate_length_m"] / 2
-    approach_modulus = plate_pad_for_fastener(PLAIN_FASTENER, RAIL_PAD, p["standard_plate_length_m"])
+    approach = plate_pad_for_fastener(PLAIN_FASTENER, RAIL_PAD, length)  # A14
+    by_sleeper: dict[int, list[Seat]] = {}
+    for rail_seats in seats.values():
+        for s in rail_seats:
+            by_sleeper.setdefault(s.sleeper, []).append(s)
     plates = []
-    for n in numbers:
-        on = [r["name"] for r in rails if (r["name"], n) in seat_y]
-        groups = []
-        for a, b, members in SHARED_PLATES:
-            if a <= n <= b:
-                present = [m for m in members if m in on]
-                if present:
-                    groups.append(present)
-        grouped = {m for grp in groups for m in grp}
-        groups += [[m] for m in on if m not in grouped]
-        for grp in groups:
-            ys = [seat_y[(m, n)] for m in grp]
+    for n in SLEEPER_NUMBERS:
+        for grp in _plate_groups(by_sleeper.get(n, []), n):
+            ys = [s.y for s in grp]
             # plates of a stock+switch pair ahead of the toe already carry the switch rail's seat width
-            if len(grp) == 1 and 1 <= n <= 58 and grp[0] in ("straight_stock", "curved_stock"):
-                sign = -1 if grp[0] == "straight_stock" else +1
-                ys = ys + [ys[0] + sign * SWITCH_MIN_CENTRE_DISTANCE]
-            turnout = 1 <= n <= N_SLEEPERS
-            plates.append({"sleeper": n, "y_min": min(ys) - half, "y_max": max(ys) + half, "rails": grp,
-                           "rail_pads": [RAIL_PAD if (m, n) in fastened_at else slide for m in grp],
-                           "pad_modulus": ORIGINAL_PAD_MODULUS if turnout else approach_modulus})
-    sleepers = []
-    for n in numbers:
-        ys = [y for (name, m), y in seat_y.items() if m == n]
-        need = SLEEPER_LEFT_END - (min(ys) - SLEEPER_OVERHANG)
-        length = round(max(2.6, math.ceil(need / 0.1 - 1e-3) * 0.1), 4)
-        sleepers.append({"number": n, "x": sxs[n], "y_min": round(SLEEPER_LEFT_END - length, 4),
-                         "y_max": SLEEPER_LEFT_END})
-    x0, x1 = numbers[0], numbers[-1]
-    st, sw = marks["switch_transfer_x"], marks["point_transfer_x"]
-    xs0, xs1 = -APPROACH_SLEEPERS * PITCH, TOTAL_LENGTH + APPROACH_SLEEPERS * PITCH
-    xsp = 62.4  # first long-short spacer block (A8, A12)
-    routes = {
-        "main": {"stock": [("straight_stock", xs0, xs1)],
-                 "inner": [("curved_stock", xs0, st), ("straight_switch", st, SWITCH_HEEL_X),
-                           ("straight_closure", SWITCH_HEEL_X, CLOSURE_END_X), ("right_wing", CLOSURE_END_X, sw),
-                           ("long_point", sw, TOTAL_LENGTH), ("rear_main_right", TOTAL_LENGTH, xs1)]},
-        "diverging": {"stock": [("curved_stock", xs0, xs1)],
-                      "inner": [("straight_stock", xs0, st), ("curved_switch", st, SWITCH_HEEL_X),
-                                ("curved_closure", SWITCH_HEEL_X, CLOSURE_END_X), ("left_wing", CLOSURE_END_X, sw),
-                                ("long_point", sw, xsp), ("short_point", xsp, TOTAL_LENGTH),
-                                ("rear_diverging_left", TOTAL_LENGTH, xs1)]},
+            if len(grp) == 1 and 1 <= n <= 58 and grp[0].rail in ("straight_stock", "curved_stock"):
+                sign = -1 if grp[0].rail == "straight_stock" else +1
+                ys.append(ys[0] + sign * SWITCH_MIN_CENTRE_DISTANCE)
+            modulus = ORIGINAL_PAD_MODULUS if 1 <= n <= N_SLEEPERS else approach
+            plates.append(Plate(n, _y(min(ys) - length / 2), _y(max(ys) + length / 2), tuple(s.rail for s in grp),
+                                tuple(_spring(RAIL_PAD if s.fastened else slide) for s in grp), _modulus(modulus),
+                                "iron"))
+    return tuple(plates)
+
+
+def _sleepers(seats: dict[str, tuple[Seat, ...]]) -> tuple[Sleeper, ...]:
+    """Sleepers aligned on the straight side, long enough for the outermost rail (assumption A7)."""
+    lowest: dict[int, float] = {}
+    for rail_seats in seats.values():
+        for s in rail_seats:
+            lowest[s.sleeper] = min(lowest.get(s.sleeper, math.inf), s.y)
+    out = []
+    for n in SLEEPER_NUMBERS:
+        need = SLEEPER_LEFT_END - (lowest[n] - SLEEPER_OVERHANG)
+        length = round(max(SLEEPER_MIN_LENGTH, math.ceil(need / 0.1 - 1e-3) * 0.1), 4)
+        out.append(Sleeper(n, _x(sleeper_x(n)), _x(SLEEPER_LEFT_END - length), SLEEPER_LEFT_END, "concrete",
+                           BALLAST_MODULUS))
+    return tuple(out)
+
+
+def _spacer_blocks(p: dict) -> tuple[SpacerBlock, ...]:
+    """Assumption A8: rigid blocks, and the calibrated point-heel blocks (group "point_heel")."""
+    rigid, heel = _spring(SPACER_BLOCK_STIFFNESS), _spring(p["heel_block_stiffness_kN_per_mm"] * 1e6)
+    pairs = [(53.4, "curved_closure", "straight_closure"), (54.0, "curved_closure", "straight_closure"),
+             (62.4, "long_point", "short_point"), (63.0, "long_point", "short_point"),
+             (66.9, "left_wing", "long_point"), (67.5, "left_wing", "long_point"),
+             (66.9, "right_wing", "short_point"), (67.5, "right_wing", "short_point")]
+    blocks = [SpacerBlock(x, (a, b), rigid) for x, a, b in pairs]
+    blocks += [SpacerBlock(x, ("long_point", "short_point"), heel, "point_heel") for x in (66.9, 67.5)]
+    return tuple(blocks)
+
+
+def _side(rails: tuple[str, ...], stops: tuple[float, ...]) -> tuple[RouteSegment, ...]:
+    """Rail i carries the side from stops[i] to stops[i + 1] (m)."""
+    return tuple(RouteSegment(r, _x(a), _x(b)) for r, a, b in zip(rails, stops, stops[1:], strict=False))
+
+
+def _routes(marks: Marks) -> dict[str, Route]:
+    """The stock and inner rail of each route at every position; the inner rail changes at A12's points."""
+    x0, x1 = -APPROACH_SLEEPERS * PITCH, TOTAL_LENGTH + APPROACH_SLEEPERS * PITCH
+    st, sp = marks.switch_transfer_x, marks.point_transfer_x
+    main = ("curved_stock", "straight_switch", "straight_closure", "right_wing", "long_point", "rear_main_right")
+    diverging = ("straight_stock", "curved_switch", "curved_closure", "left_wing", "long_point", "short_point",
+                 "rear_diverging_left")
+    return {
+        "main": Route("main", _side(("straight_stock",), (x0, x1)),
+                      _side(main, (x0, st, SWITCH_HEEL_X, CLOSURE_END_X, sp, TOTAL_LENGTH, x1))),
+        "diverging": Route("diverging", _side(("curved_stock",), (x0, x1)),
+                           _side(diverging, (x0, st, SWITCH_HEEL_X, CLOSURE_END_X, sp, LONG_SHORT_BLOCK_X,
+                                             TOTAL_LENGTH, x1))),
     }
-    rigid, heel = SPACER_BLOCK_STIFFNESS, p["heel_block_stiffness_kN_per_mm"] * 1e6
-    blocks = [  # (x, rail, rail, stiffness N/m, group): assumption A8
-        (53.4, "curved_closure", "straight_closure", rigid, ""), (54.0, "curved_closure", "straight_closure", rigid, ""),
-        (62.4, "long_point", "short_point", rigid, ""), (63.0, "long_point", "short_point", rigid, ""),
-        (66.9, "left_wing", "long_point", rigid, ""), (67.5, "left_wing", "long_point", rigid, ""),
-        (66.9, "right_wing", "short_point", rigid, ""), (67.5, "right_wing", "short_point", rigid, ""),
-        (66.9, "long_point", "short_point", heel, "point_heel"), (67.5, "long_point", "short_point", heel, "point_heel"),
-    ]
-    return {"parameters": p, "marks": marks, "rails": rails, "plates": plates, "sleepers": sleepers,
-            "routes": routes, "blocks": blocks, "first": x0, "last": x1}
 
 
-def _f(v: float, nd: int = 4) -> str:
-    return repr(round(float(v), nd))
+def _calibration(p: dict) -> dict[str, float]:
+    """The [calibration] table: lengths to 0.1 mm, stiffnesses to 1 N/mm."""
+    return {k: round(float(v), 3 if k.endswith("kN_per_mm") else 4) for k, v in p.items()}
+
+
+def build(parameters: dict | None = None) -> Layout:
+    """The cn18 layout (SI) for the calibratable `parameters` (default DEFAULT_PARAMETERS)."""
+    p = _calibration({**DEFAULT_PARAMETERS, **(parameters or {})})
+    lines, marks = rail_lines(Geometry())
+    seats = {line.name: _seats(line) for line in lines}
+    return Layout(
+        name="cn18", description=DESCRIPTION, turnout_front=0.0, turnout_rear=TOTAL_LENGTH, pitch=PITCH,
+        rail_sections=dict(RAIL_SECTIONS), sleeper_sections={"concrete": sleeper_section(p["sleeper_height_m"])},
+        plate_sections={"iron": plate_section(p["plate_thickness_m"])}, sleepers=_sleepers(seats),
+        rails=tuple(_rail(line, seats[line.name]) for line in lines), plates=_plates(seats, p),
+        spacer_blocks=_spacer_blocks(p), routes=_routes(marks), panels=dict(PANELS), assumptions=dict(ASSUMPTIONS),
+        calibration=p,
+    )
+
+
+# ---- the file ---------------------------------------------------------------------------------------------
+HEADER = """Chinese No. 18 high-speed ballasted turnout (movable-point crossing), padopt layout file.
+Generated by `python -m padopt.layout.cn18` from the design values in padopt/layout/cn18.py;
+edit that script (or calibrate) and regenerate. Units are in the key names; y positive to the left,
+x from the front of the turnout along the main line. Sources: Xu et al. 2016 (reference), Table 1 and
+sections 1-2; the No. 18 envelope (front length 31.729 m, R = 1100 m) from the CARS design note."""
+
+
+def comments(parameters: dict, marks: Marks) -> dict[str, str]:
+    """The file's comments on its entries (see padopt.layout.export): sources and assumptions."""
+    slide = parameters["slide_contact_stiffness_kN_per_mm"]
+    return {
+        "sleepers": "\nThe structure lists come first: TOML takes top-level keys only before the first [table].\n"
+                    "sleepers: turnout sleepers 1-115, approach sleepers before (<= 0) and after (>= 116): "
+                    "assumption A7\nballast bed modulus 107 (kN/mm)/m per metre of sleeper, reference section 2.2",
+        "plates": "plates: shared plates per assumption A4; rail pads 200 kN/mm (reference), slide-plate contacts of\n"
+                  f"unfastened switch and point rails {slide:g} kN/mm (A15); pad under the plate\n"
+                  "100 (kN/mm)/m of plate length in the original design (reference), approach plates per A14",
+        "spacer_blocks": "spacer blocks: assumption A8; group point_heel: the point-heel blocks, calibrated (A8)",
+        "layout.turnout_rear_m": "total length, reference section 1",
+        "calibration": f"geometry marks (derived, for information): switch toe x_T = {marks.x_tangent:.3f} m, "
+                       f"rails cross at {marks.crossing_x:.3f} m,\nthroat {marks.throat_x:.3f} m, short point rail "
+                       f"from {marks.short_point_x:.3f} m, load transfer to switch {marks.switch_transfer_x:.3f} m, "
+                       f"to point {marks.point_transfer_x:.3f} m\n\n"
+                       "the parameters behind the named assumptions; `padopt calibrate` fits these",
+        "calibration.standard_plate_length_m": "assumption A4",
+        "calibration.plate_thickness_m": "assumption A5",
+        "calibration.sleeper_height_m": "assumption A6",
+        "calibration.slide_contact_stiffness_kN_per_mm": "assumption A15",
+        "calibration.heel_block_stiffness_kN_per_mm": "assumption A8",
+        "rail_sections.CN60": "CN60: reference Table 1; mass from Zhai, Wang & Lin 2004",
+        "rail_sections.CN60AT": "CN60AT: reference Table 1 (switch and point rails)",
+        "rail_sections.CHECK": "CHECK: reference Table 1, sliced-channel check rail",
+        "rail_sections.CN60.torsion_constant_cm4": "assumption: St Venant constant of a 60 kg/m rail (3-D model only)",
+        "sleeper_sections.concrete": "C60 concrete, reference section 2.2; section: assumption A6",
+        "plate_sections.iron": "steel, reference section 2.2; section: assumption A5",
+        "panels": "assumption A9",
+        "rails": "rails: centrelines from the lead-curve and crossing geometry (assumptions A1-A3, A10, A11, A13)",
+        "rails[].seat_fastened": "false: on a slide plate, assumption A10",
+        "rails[].section_profile": "assumption A11",
+        "routes": "routes: the stock (outer) and inner rail of each route at every position, as in the reference;\n"
+                  "the inner rail changes at the load-transfer positions of assumption A12",
+    }
 
 
 def to_toml(parameters: dict | None = None, provenance: str = "") -> str:
     """The cn18 layout file as TOML text, with a comment on every assumed value."""
-    d = build(parameters)
-    p = d["parameters"]
-    m = d["marks"]
-    out = []
-    w = out.append
-    w("# Chinese No. 18 high-speed ballasted turnout (movable-point crossing), padopt layout file.")
-    w("# Generated by `python -m padopt.layout.cn18` from the design values in padopt/layout/cn18.py;")
-    w("# edit that script (or calibrate) and regenerate. Units are in the key names; y positive to the left,")
-    w("# x from the front of the turnout along the main line. Sources: Xu et al. 2016 (reference), Table 1 and")
-    w("# sections 1-2; the No. 18 envelope (front length 31.729 m, R = 1100 m) from the CARS design note.")
-    if provenance:
-        w(f"# {provenance}")
-    w("")
-    w("# The structure lists come first: TOML takes top-level keys only before the first [table].")
-    w("# sleepers: turnout sleepers 1-115, approach sleepers before (<= 0) and after (>= 116): assumption A7")
-    w("# ballast bed modulus 107 (kN/mm)/m per metre of sleeper, reference section 2.2")
-    w("sleepers = [")
-    for s in d["sleepers"]:
-        w(f'  {{number = {s["number"]}, x_m = {_f(s["x"])}, y_min_m = {_f(s["y_min"])}, y_max_m = {_f(s["y_max"])}, '
-          f'section = "concrete", ballast_modulus_kN_per_mm_per_m = 107.0}},')
-    w("]")
-    w("")
-    w("# plates: shared plates per assumption A4; rail pads 200 kN/mm (reference), slide-plate contacts of")
-    w(f"# unfastened switch and point rails {_f(p['slide_contact_stiffness_kN_per_mm'], 3)} kN/mm (A15); pad under the plate")
-    w("# 100 (kN/mm)/m of plate length in the original design (reference), approach plates per A14")
-    w("plates = [")
-    for pl in d["plates"]:
-        rails = ", ".join(f'"{x}"' for x in pl["rails"])
-        pads = ", ".join(_f(v / 1e6, 3) for v in pl["rail_pads"])
-        w(f'  {{sleeper = {pl["sleeper"]}, y_min_m = {_f(pl["y_min"], 5)}, y_max_m = {_f(pl["y_max"], 5)}, '
-          f'rails = [{rails}], rail_pads_kN_per_mm = [{pads}], '
-          f'pad_modulus_kN_per_mm_per_m = {_f(pl["pad_modulus"] / 1e6, 4)}, section = "iron"}},')
-    w("]")
-    w("")
-    w("# spacer blocks: assumption A8")
-    w("spacer_blocks = [")
-    for x, a, b, k, group in d["blocks"]:
-        tail = f', group = "{group}"}},  # heel block, calibrated (A8)' if group else "},"
-        w(f'  {{x_m = {x}, rails = ["{a}", "{b}"], stiffness_kN_per_mm = {_f(k / 1e6, 3)}' + tail)
-    w("]")
-    w("")
-    w("")
-    w("[layout]")
-    w('name = "cn18"')
-    w('description = "Chinese No. 18 high-speed turnout, 115 sleepers at 0.6 m, R 1100 m, crossing 1:18"')
-    w("turnout_front_m = 0.0")
-    w("turnout_rear_m = 69.0  # total length, reference section 1")
-    w("pitch_m = 0.6")
-    w("")
-    w("# geometry marks (derived, for information): switch toe x_T = %.3f m, rails cross at %.3f m," % (
-        m["x_tangent"], m["crossing_x"]))
-    w("# throat %.3f m, short point rail from %.3f m, load transfer to switch %.3f m, to point %.3f m" % (
-        m["throat_x"], m["short_point_x"], m["switch_transfer_x"], m["point_transfer_x"]))
-    w("")
-    w("[calibration]  # the parameters behind the named assumptions; `padopt calibrate` fits these")
-    w(f"standard_plate_length_m = {_f(p['standard_plate_length_m'])}  # assumption A4")
-    w(f"plate_thickness_m = {_f(p['plate_thickness_m'])}  # assumption A5")
-    w(f"sleeper_height_m = {_f(p['sleeper_height_m'])}  # assumption A6")
-    w(f"slide_contact_stiffness_kN_per_mm = {_f(p['slide_contact_stiffness_kN_per_mm'], 3)}  # assumption A15")
-    w(f"heel_block_stiffness_kN_per_mm = {_f(p['heel_block_stiffness_kN_per_mm'], 3)}  # assumption A8")
-    w("")
-    w("[assumptions]")
-    for k, v in ASSUMPTIONS.items():
-        w(f'{k} = "{v}"')
-    w("")
-    w("[rail_sections.CN60]  # reference Table 1; mass from Zhai, Wang & Lin 2004")
-    w("area_cm2 = 77.45\nheight_mm = 176.0\ninertia_vertical_cm4 = 3217.0\ninertia_lateral_cm4 = 524.0")
-    w("torsion_constant_cm4 = 215.0  # assumption: St Venant constant of a 60 kg/m rail (3-D model only)")
-    w("shear_area_factor = 0.4  # assumption: vertical shear area ~ web area / area")
-    w("young_modulus_GPa = 206.0\npoisson = 0.3\nmass_kg_per_m = 60.64")
-    w("")
-    w("[rail_sections.CN60AT]  # reference Table 1 (switch and point rails)")
-    w("area_cm2 = 104.2\nheight_mm = 152.0\ninertia_vertical_cm4 = 2500.0\ninertia_lateral_cm4 = 906.0")
-    w("torsion_constant_cm4 = 400.0  # assumption (3-D model only)")
-    w("shear_area_factor = 0.4  # assumption")
-    w("young_modulus_GPa = 206.0\npoisson = 0.3\nmass_kg_per_m = 81.8  # steel 7850 kg/m3 x area")
-    w("")
-    w("[rail_sections.CHECK]  # reference Table 1, sliced-channel check rail")
-    w("area_cm2 = 65.8\nheight_mm = 152.0\ninertia_vertical_cm4 = 2037.0\ninertia_lateral_cm4 = 377.0")
-    w("torsion_constant_cm4 = 150.0  # assumption (3-D model only)")
-    w("shear_area_factor = 0.4  # assumption")
-    w("young_modulus_GPa = 206.0\npoisson = 0.3\nmass_kg_per_m = 51.7  # steel 7850 kg/m3 x area")
-    w("")
-    w("[sleeper_sections.concrete]  # C60 concrete, reference section 2.2; section: assumption A6")
-    w(f"width_m = 0.26  # assumption A6\nheight_m = {_f(p['sleeper_height_m'])}  # assumption A6")
-    w("young_modulus_GPa = 36.5\npoisson = 0.15\ndensity_kg_per_m3 = 2500.0")
-    w("")
-    w("[plate_sections.iron]  # steel, reference section 2.2; section: assumption A5")
-    w(f"width_m = 0.18  # assumption A5\nheight_m = {_f(p['plate_thickness_m'])}  # assumption A5")
-    w("young_modulus_GPa = 206.0\npoisson = 0.3\ndensity_kg_per_m3 = 7850.0")
-    w("")
-    w("[panels]  # assumption A9")
-    w("switch = [1, 58]\nclosure = [59, 92]\ncrossing = [93, 115]")
-    w("")
-    w("# rails: centrelines from the lead-curve and crossing geometry (assumptions A1-A3, A10, A11, A13)")
-    for r in d["rails"]:
-        w("[[rails]]")
-        w(f'name = "{r["name"]}"\nrole = "{r["role"]}"\nsection = "{r["section"]}"')
-        w(f'x_start_m = {_f(r["x_start"])}\nx_end_m = {_f(r["x_end"])}')
-        w(f'y_start_m = {_f(r["y_start"], 5)}\ny_end_m = {_f(r["y_end"], 5)}')
-        if r["joined_to"]:
-            w(f'joined_to = "{r["joined_to"]}"')
-        w(f'seat_sleepers = {r["seats"]}')
-        w(f'seat_y_m = [{", ".join(_f(y, 5) for y in r["seat_y"])}]')
-        w(f'seat_fastened = [{", ".join("true" if f else "false" for f in r["fastened"])}]'
-          + ("  # false: on a slide plate, assumption A10" if r["role"] in ("switch", "point") else ""))
-        if r["profile"]:
-            pr = r["profile"]
-            w(f'section_profile = {{s_m = {pr["s"]}, area_factor = {pr["area_factor"]}, '
-              f'inertia_factor = {pr["inertia_factor"]}}}  # assumption A11')
-        w("")
-    w("# routes: the stock (outer) and inner rail of each route at every position, as in the reference;")
-    w("# the inner rail changes at the load-transfer positions of assumption A12")
-    for name, route in d["routes"].items():
-        w(f"[routes.{name}]")
-        for side in ("stock", "inner"):
-            segs = ", ".join(f'{{rail = "{r}", from_m = {_f(a)}, to_m = {_f(b)}}}' for r, a, b in route[side])
-            w(f"{side} = [{segs}]")
-        w("")
-    return "\n".join(out)
+    p = {**DEFAULT_PARAMETERS, **(parameters or {})}
+    _, marks = rail_lines(Geometry())
+    header = HEADER + (f"\n{provenance}" if provenance else "")
+    return layout_to_toml(build(p), header=header, comments=comments(p, marks))
 
 
 if __name__ == "__main__":
-    print(to_toml(provenance=PROVENANCE))
+    print(to_toml(provenance=PROVENANCE), end="")

@@ -1,13 +1,19 @@
-"""Write a Layout as a TOML layout file (the format load_layout reads), with units in the key names.
+"""Write a Layout as a TOML layout file (the format load_layout reads), with units in the key names: the
+one layout writer, used for the built-in files, calibrated layouts and layouts built in code.
 
-Built-in and file layouts are exported as their file text, comments included; layouts built in code
-are written field by field, with the comments given for assumed values.
+Every number is written as the shortest decimal that the loader reads back to exactly the same SI value,
+so `load_layout(write(layout)) == layout`. Comments are given as a map from entry paths to text: a path
+naming a table or list (``sleepers``, ``rail_sections.CN60``, ``rails``) puts its text on lines before it,
+a path naming a key (``layout.turnout_rear_m``, ``rail_sections.*.area_cm2``) after it on its line;
+``*`` matches any name, and list items are named with ``[]`` (``rails[].seat_fastened``).
 """
 from __future__ import annotations
 
 from pathlib import Path
 
-from padopt.layout.model import Layout
+from padopt.layout.load import load_layout, resolve
+from padopt.layout.model import BeamSection, Layout, Plate, Rail, RailSection, Route, Sleeper, SpacerBlock
+from padopt.layout.units import UNITS
 
 SECTION_COMMENTS = {  # comments on the standard section values (sources / assumptions)
     "rail_sections.*.area_cm2": "reference Table 1",
@@ -27,118 +33,201 @@ SECTION_COMMENTS = {  # comments on the standard section values (sources / assum
 }
 
 
-def _n(v: float) -> str:
-    r = repr(float(v))
-    return r if "e" in r or "." in r or "inf" in r or "nan" in r else r + ".0"
+# ---- numbers and strings ---------------------------------------------------------------------------
+def number(si: float, unit: str = "m") -> str:
+    """`si` (SI) as TOML text in `unit`: the shortest decimal d with float(d) * factor == si, the
+    conversion the loader makes (so the value reads back unchanged)."""
+    factor = UNITS[unit][1]
+    if factor == 1.0:
+        return repr(float(si))
+    value = si / factor
+    for digits in range(1, 18):
+        candidate = float(f"{value:.{digits}g}")
+        if candidate * factor == si:
+            return repr(candidate)
+    return repr(value)  # no decimal reads back exactly: the nearest
 
 
 def _s(v: str) -> str:
     return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def _comment(path: str, comments: dict[str, str]) -> str:
-    parts = path.split(".")
-    for pattern, text in comments.items():
-        pp = pattern.split(".")
-        if len(pp) == len(parts) and all(a == "*" or a == b for a, b in zip(pp, parts)):
-            return f"  # {text}"
-    return ""
+def _numbers(values, unit: str = "m") -> str:
+    return "[" + ", ".join(number(v, unit) for v in values) + "]"
+
+
+class _Text:
+    """The lines of a layout file with the comments of their entry paths."""
+
+    def __init__(self, comments: dict[str, str]):
+        self.comments = comments
+        self.lines: list[str] = []
+
+    def _find(self, path: str) -> str:
+        if path in self.comments:
+            return self.comments[path]
+        parts = path.split(".")
+        for pattern, text in self.comments.items():
+            pp = pattern.split(".")
+            if len(pp) == len(parts) and all(a == "*" or a == b for a, b in zip(pp, parts)):
+                return text
+        return ""
+
+    def block(self, path: str, line: str | None = None) -> None:
+        """The comment of `path` on lines of its own, then `line` (a table header or a list opening)."""
+        text = self._find(path)
+        self.lines += [f"# {c}" if c else "#" for c in text.splitlines()] if text else []
+        if line is not None:
+            self.lines.append(line)
+
+    def key(self, path: str, key: str, text: str) -> None:
+        """`key = text`, with the comment of `path.key` after it."""
+        comment = self._find(f"{path}.{key}")
+        self.lines.append(f"{key} = {text}" + (f"  # {comment}" if comment else ""))
+
+
+# ---- the parts of the file ----------------------------------------------------------------------------
+def _sleeper(s: Sleeper) -> str:
+    fixed = ", fixed = true" if s.fixed else ""
+    return (f"  {{number = {s.number}, x_m = {number(s.x)}, y_min_m = {number(s.y_min)}, y_max_m = {number(s.y_max)}, "
+            f"section = {_s(s.section)}, ballast_modulus_kN_per_mm_per_m = "
+            f"{number(s.ballast_modulus, 'kN_per_mm_per_m')}{fixed}}},")
+
+
+def _plate(p: Plate) -> str:
+    rails = ", ".join(_s(r) for r in p.rails)
+    return (f"  {{sleeper = {p.sleeper}, y_min_m = {number(p.y_min)}, y_max_m = {number(p.y_max)}, rails = [{rails}], "
+            f"rail_pads_kN_per_mm = {_numbers(p.rail_pads, 'kN_per_mm')}, "
+            f"pad_modulus_kN_per_mm_per_m = {number(p.pad_modulus, 'kN_per_mm_per_m')}, section = {_s(p.section)}}},")
+
+
+def _block(b: SpacerBlock) -> str:
+    group = f", group = {_s(b.group)}" if b.group else ""
+    return (f"  {{x_m = {number(b.x)}, rails = [{_s(b.rails[0])}, {_s(b.rails[1])}], "
+            f"stiffness_kN_per_mm = {number(b.stiffness, 'kN_per_mm')}{group}}},")
+
+
+def _lists(out: _Text, layout: Layout) -> None:
+    """The structure lists: TOML takes top-level keys only before the first [table]."""
+    for name, items, line in (("sleepers", layout.sleepers, _sleeper), ("plates", layout.plates, _plate),
+                              ("spacer_blocks", layout.spacer_blocks, _block)):
+        out.block(name, f"{name} = [")
+        out.lines += [line(item) for item in items]
+        out.lines.append("]")
+
+
+def _head(out: _Text, layout: Layout) -> None:
+    out.lines.append("")
+    out.block("layout", "[layout]")
+    out.key("layout", "name", _s(layout.name))
+    out.key("layout", "description", _s(layout.description))
+    out.key("layout", "turnout_front_m", number(layout.turnout_front))
+    out.key("layout", "turnout_rear_m", number(layout.turnout_rear))
+    out.key("layout", "pitch_m", number(layout.pitch))
+    for table, entries, text in (("calibration", layout.calibration, number),
+                                 ("assumptions", layout.assumptions, _s)):
+        if entries:
+            out.lines.append("")
+            out.block(table, f"[{table}]")
+            for k, v in entries.items():
+                out.key(table, k, text(v))
+
+
+def _rail_section(out: _Text, sec: RailSection) -> None:
+    path = f"rail_sections.{sec.name}"
+    out.lines.append("")
+    out.block(path, f"[{path}]")
+    for key, val, unit in (("area_cm2", sec.area, "cm2"), ("height_mm", sec.height, "mm"),
+                           ("inertia_vertical_cm4", sec.inertia_vertical, "cm4"),
+                           ("inertia_lateral_cm4", sec.inertia_lateral, "cm4"),
+                           ("torsion_constant_cm4", sec.torsion_constant, "cm4"),
+                           ("shear_area_factor", sec.shear_area_factor, "1"),
+                           ("young_modulus_GPa", sec.young_modulus, "GPa"), ("poisson", sec.poisson, "1"),
+                           ("mass_kg_per_m", sec.mass_per_length, "kg_per_m")):
+        out.key(path, key, number(val, unit))
+
+
+def _beam_section(out: _Text, table: str, sec: BeamSection) -> None:
+    path = f"{table}.{sec.name}"
+    out.lines.append("")
+    out.block(path, f"[{path}]")
+    for key, val, unit in (("width_m", sec.width, "m"), ("height_m", sec.height, "m"),
+                           ("young_modulus_GPa", sec.young_modulus, "GPa"), ("poisson", sec.poisson, "1"),
+                           ("density_kg_per_m3", sec.density, "kg_per_m3")):
+        out.key(path, key, number(val, unit))
+
+
+def _sections(out: _Text, layout: Layout) -> None:
+    for sec in layout.rail_sections.values():
+        _rail_section(out, sec)
+    for table, secs in (("sleeper_sections", layout.sleeper_sections), ("plate_sections", layout.plate_sections)):
+        for sec in secs.values():
+            _beam_section(out, table, sec)
+    out.lines.append("")
+    out.block("panels", "[panels]")
+    for name, (a, b) in layout.panels.items():
+        out.key("panels", name, f"[{a}, {b}]")
+
+
+def _rail(out: _Text, r: Rail) -> None:
+    out.lines.append("[[rails]]")
+    for key, text in (("name", _s(r.name)), ("role", _s(r.role)), ("section", _s(r.section)),
+                      ("x_start_m", number(r.x_start)), ("x_end_m", number(r.x_end)),
+                      ("y_start_m", number(r.y_start)), ("y_end_m", number(r.y_end))):
+        out.key("rails[]", key, text)
+    if r.joined_to:
+        out.key("rails[]", "joined_to", _s(r.joined_to))
+    out.key("rails[]", "seat_sleepers", f"[{', '.join(str(n) for n in r.seat_sleepers)}]")
+    out.key("rails[]", "seat_y_m", _numbers(r.seat_y))
+    out.key("rails[]", "seat_fastened", f"[{', '.join('true' if f else 'false' for f in r.seat_fastened)}]")
+    if r.profile is not None:
+        pr = r.profile
+        out.key("rails[]", "section_profile", f"{{s_m = {_numbers(pr.s)}, area_factor = "
+                f"{_numbers(pr.area_factor, '1')}, inertia_factor = {_numbers(pr.inertia_factor, '1')}}}")
+
+
+def _route(out: _Text, route: Route) -> None:
+    out.lines.append(f"[routes.{route.name}]")
+    for side in ("stock", "inner"):
+        segs = ", ".join(f"{{rail = {_s(s.rail)}, from_m = {number(s.x_from)}, to_m = {number(s.x_to)}}}"
+                         for s in getattr(route, side))
+        out.lines.append(f"{side} = [{segs}]")
 
 
 def layout_to_toml(layout: Layout, header: str = "", comments: dict[str, str] | None = None) -> str:
-    """TOML text for `layout` in the layout-file format; `comments` maps key paths to comments."""
-    comments = {**SECTION_COMMENTS, **(comments or {})}
-    out: list[str] = []
-    w = out.append
-    for line in header.splitlines():
-        w(f"# {line}" if line else "#")
-    w("sleepers = [")
-    for s in layout.sleepers:
-        fixed = ", fixed = true" if s.fixed else ""
-        w(f"  {{number = {s.number}, x_m = {_n(s.x)}, y_min_m = {_n(s.y_min)}, y_max_m = {_n(s.y_max)}, "
-          f"section = {_s(s.section)}, ballast_modulus_kN_per_mm_per_m = {_n(s.ballast_modulus / 1e6)}{fixed}}},")
-    w("]")
-    w("plates = [")
-    for p in layout.plates:
-        rails = ", ".join(_s(r) for r in p.rails)
-        pads = ", ".join(_n(k / 1e6) for k in p.rail_pads)
-        w(f"  {{sleeper = {p.sleeper}, y_min_m = {_n(p.y_min)}, y_max_m = {_n(p.y_max)}, rails = [{rails}], "
-          f"rail_pads_kN_per_mm = [{pads}], pad_modulus_kN_per_mm_per_m = {_n(p.pad_modulus / 1e6)}, "
-          f"section = {_s(p.section)}}},")
-    w("]")
-    w("spacer_blocks = [")
-    for b in layout.spacer_blocks:
-        w(f"  {{x_m = {_n(b.x)}, rails = [{_s(b.rails[0])}, {_s(b.rails[1])}], "
-          f"stiffness_kN_per_mm = {_n(b.stiffness / 1e6)}" + (f", group = {_s(b.group)}" if b.group else "") + "},")
-    w("]")
-    w("")
-    w("[layout]")
-    w(f"name = {_s(layout.name)}")
-    w(f"description = {_s(layout.description)}")
-    w(f"turnout_front_m = {_n(layout.turnout_front)}")
-    w(f"turnout_rear_m = {_n(layout.turnout_rear)}")
-    w(f"pitch_m = {_n(layout.pitch)}")
-    if layout.calibration:
-        w("\n[calibration]")
-        for k, v in layout.calibration.items():
-            w(f"{k} = {_n(v)}")
-    if layout.assumptions:
-        w("\n[assumptions]")
-        for k, v in layout.assumptions.items():
-            w(f"{k} = {_s(v)}")
-    for name, sec in layout.rail_sections.items():
-        w(f"\n[rail_sections.{name}]")
-        for key, val in (("area_cm2", sec.area * 1e4), ("height_mm", sec.height * 1e3),
-                         ("inertia_vertical_cm4", sec.inertia_vertical * 1e8),
-                         ("inertia_lateral_cm4", sec.inertia_lateral * 1e8),
-                         ("torsion_constant_cm4", sec.torsion_constant * 1e8),
-                         ("shear_area_factor", sec.shear_area_factor),
-                         ("young_modulus_GPa", sec.young_modulus / 1e9), ("poisson", sec.poisson),
-                         ("mass_kg_per_m", sec.mass_per_length)):
-            w(f"{key} = {_n(val)}{_comment(f'rail_sections.{name}.{key}', comments)}")
-    for table, secs in (("sleeper_sections", layout.sleeper_sections), ("plate_sections", layout.plate_sections)):
-        for name, sec in secs.items():
-            w(f"\n[{table}.{name}]")
-            for key, val in (("width_m", sec.width), ("height_m", sec.height),
-                             ("young_modulus_GPa", sec.young_modulus / 1e9), ("poisson", sec.poisson),
-                             ("density_kg_per_m3", sec.density)):
-                w(f"{key} = {_n(val)}{_comment(f'{table}.{name}.{key}', comments)}")
-    w("\n[panels]")
-    for name, (a, b) in layout.panels.items():
-        w(f"{name} = [{a}, {b}]")
-    for r in layout.rails:
-        w("\n[[rails]]")
-        w(f"name = {_s(r.name)}\nrole = {_s(r.role)}\nsection = {_s(r.section)}")
-        w(f"x_start_m = {_n(r.x_start)}\nx_end_m = {_n(r.x_end)}\ny_start_m = {_n(r.y_start)}\ny_end_m = {_n(r.y_end)}")
-        if r.joined_to:
-            w(f"joined_to = {_s(r.joined_to)}")
-        w(f"seat_sleepers = [{', '.join(str(n) for n in r.seat_sleepers)}]")
-        w(f"seat_y_m = [{', '.join(_n(y) for y in r.seat_y)}]")
-        w(f"seat_fastened = [{', '.join('true' if f else 'false' for f in r.seat_fastened)}]")
-        if r.profile is not None:
-            pr = r.profile
-            w(f"section_profile = {{s_m = [{', '.join(map(_n, pr.s))}], area_factor = "
-              f"[{', '.join(map(_n, pr.area_factor))}], inertia_factor = [{', '.join(map(_n, pr.inertia_factor))}]}}")
-    for name, route in layout.routes.items():
-        w(f"\n[routes.{name}]")
-        for side in ("stock", "inner"):
-            segs = ", ".join(f"{{rail = {_s(s.rail)}, from_m = {_n(s.x_from)}, to_m = {_n(s.x_to)}}}"
-                             for s in getattr(route, side))
-            w(f"{side} = [{segs}]")
-    return "\n".join(out) + "\n"
+    """TOML text for `layout` in the layout-file format: `header` as the opening comment lines, `comments`
+    on entry paths (see the module docstring) added to SECTION_COMMENTS."""
+    out = _Text({**SECTION_COMMENTS, **(comments or {})})
+    out.lines += [f"# {line}" if line else "#" for line in header.splitlines()]
+    _lists(out, layout)
+    _head(out, layout)
+    _sections(out, layout)
+    for i, r in enumerate(layout.rails):
+        out.lines.append("")
+        if i == 0:
+            out.block("rails")
+        _rail(out, r)
+    for i, route in enumerate(layout.routes.values()):
+        out.lines.append("")
+        if i == 0:
+            out.block("routes")
+        _route(out, route)
+    return "\n".join(out.lines) + "\n"
+
+
+def write_layout(layout: Layout, out: "str | Path", header: str = "", comments: dict[str, str] | None = None) -> Path:
+    """Write `layout` to the file `out` (see layout_to_toml); returns the path."""
+    out = Path(out)
+    out.write_text(layout_to_toml(layout, header=header, comments=comments))
+    return out
 
 
 def export_layout(layout: "str | Path | Layout", out: "str | Path") -> Path:
-    """Write a layout file to `out`: a named or file layout is copied with its comments."""
-    from padopt.layout.load import load_layout, resolve
-
+    """Write a layout file to `out`: a named or file layout is copied with its comments (after checking it
+    loads); a Layout is written field by field (write_layout)."""
     out = Path(out)
     if isinstance(layout, Layout):
-        if layout.source and Path(layout.source).exists():
-            out.write_text(Path(layout.source).read_text())
-        else:
-            out.write_text(layout_to_toml(layout, header=f"padopt layout '{layout.name}'"))
-        return out
+        return write_layout(layout, out, header=f"padopt layout '{layout.name}'")
     path = resolve(layout)
     load_layout(path)  # refuse to export a broken file
     out.write_text(path.read_text())

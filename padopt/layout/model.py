@@ -6,7 +6,7 @@ metre) in N/m per m, sections in m2 / m4, E in Pa.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -254,8 +254,6 @@ class Layout:
 
     def with_pad_moduli(self, moduli: np.ndarray) -> "Layout":
         """A copy with every plate's pad modulus replaced (N/m per m), in plate order."""
-        from dataclasses import replace
-
         moduli = np.asarray(moduli, dtype=float)
         plates = tuple(replace(p, pad_modulus=float(m)) for p, m in zip(self.plates, moduli, strict=True))
         return replace(self, plates=plates)

@@ -3,23 +3,26 @@ constructor for engineers studying their own plain track (keyword arguments in S
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import lru_cache
 
 from padopt.errors import InputError
+from padopt.layout.export import layout_to_toml
+from padopt.layout.load import load_layout
 from padopt.layout.model import Layout, Plate, Rail, RailSection, Route, RouteSegment, Sleeper
 
+# the published values of ordinary track (the home of each; padopt.layout.cn18 uses them too)
 PLAIN_FASTENER = 50e6  # N/m: ordinary-track fastener, reference section 2.3
 RAIL_PAD = 200e6  # N/m: rail pad, reference section 2.2
-PLATE_LENGTH = None  # m: standard single plate, assumption A4: cn18's calibrated value
 BALLAST_MODULUS = 107e6  # N/m per m, reference section 2.2
-SLEEPER_LENGTH = 2.6  # m
-HEAD_HALF = 0.0365  # m, assumption A2
 GAUGE = 1.435  # m
+HEAD_HALF = 0.0365  # m: half a CN60 head width, assumption A2 (a rail's centre lies this far outside its gauge line)
+PLATE_LENGTH = None  # m: standard single plate, assumption A4: cn18's calibrated value
+SLEEPER_LENGTH = 2.6  # m
 
 
+@lru_cache(maxsize=1)
 def _standard_sections():
     """The rail, sleeper and plate sections of the built-in cn18 file (one source for both layouts)."""
-    from padopt.layout.load import load_layout
-
     cn18 = load_layout("cn18")
     return (cn18.rail_sections, cn18.sleeper_sections["concrete"], cn18.plate_sections["iron"],
             float(cn18.calibration["standard_plate_length_m"]))
@@ -107,6 +110,4 @@ CN60 rail (reference Table 1), rail pad 200 kN/mm (reference), plate pad in seri
 2.6 m long (section: assumption A6), ballast 107 (kN/mm)/m per metre (reference)."""
 
 if __name__ == "__main__":
-    from padopt.layout.export import layout_to_toml
-
     print(layout_to_toml(plain_track(), header=HEADER), end="")

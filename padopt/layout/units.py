@@ -28,6 +28,7 @@ UNITS: dict[str, tuple[str, float]] = {
     "kg_per_m": ("linear_mass", 1.0),
     "kg_per_m3": ("density", 1.0),
     "kg": ("mass", 1.0),
+    "pct": ("ratio", 1e-2),
     "1": ("ratio", 1.0),
     "": ("ratio", 1.0),
 }

@@ -2,32 +2,40 @@
 differential evolution over class values), CasADi/IPOPT (every constraint, the evaluator as a Callback
 with its exact Jacobian) and sequential convex programming with cvxpy + Clarabel.
 
-All take a Problem and a start x ((kN/mm)/m) and return a MethodResult; none changes the Problem.
+Each reads the Problem's constraint families and objective (`problem.FAMILIES`, `Problem.objective`) and
+differs only in how it represents them: smooth aggregates (SciPy), every row with epigraph variables
+(IPOPT), rows linearised at the current point (convex). All take a Problem and a start x ((kN/mm)/m),
+report progress through an optional callback and return a MethodResult; none changes the Problem.
 """
 from __future__ import annotations
 
+import os
 import time
 import warnings
 from dataclasses import dataclass
 
+import casadi as ca
+import cvxpy as cp
 import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import differential_evolution, minimize
 
-from padopt.optimise.problem import Problem
+from padopt.optimise.problem import FAMILIES, Problem, Regularisation, violation
 
 K_SCALE = 1e8  # N/m: stiffness values are O(1) after division
 X_SCALE = 100.0  # (kN/mm)/m: pad moduli are O(1) after division (IPOPT's quasi-Newton model)
 
 
-@dataclass
+@dataclass(frozen=True)
 class MethodResult:
-    x: np.ndarray
+    x: np.ndarray  # (kN/mm)/m
     iterations: int
     message: str
     wall_s: float
-    history: list
+    history: tuple[float, ...]  # objective (or merit) after each iteration
 
 
-# ---- smooth aggregates ---------------------------------------------------------------------------------
+# ---- smooth aggregates (SciPy) ----------------------------------------------------------------------------
 def ks(g: np.ndarray, rho: float) -> tuple[float, np.ndarray]:
     """Kreisselmeier-Steinhauser upper bound of max(g) (>= max, <= max + log(len)/rho) and its gradient."""
     m = g.max()
@@ -36,191 +44,236 @@ def ks(g: np.ndarray, rho: float) -> tuple[float, np.ndarray]:
     return float(m + np.log(s) / rho), e / s
 
 
-def _aggregates(problem: Problem, x, rho: float, gradient: bool):
-    """Objective and aggregated constraints (<= 0) and their x-gradients."""
-    ev = problem.evaluate(x, gradient=gradient)
-    K, dK = ev.K, ev.dK
-    s = problem.s
-    dev = problem.deviation(K)
-    ddev = dK / problem.K_plain[:, None] if gradient else None
-    out, grads = [], []
-    # band
-    g = np.concatenate([dev - s.band, -dev - s.band])
-    v, w = ks(g, rho)
-    out.append(v)
-    if gradient:
-        grads.append(w[: len(dev)] @ ddev - w[len(dev):] @ ddev)
-    # variation on every rail (log form): KS(log K) - KSmin(log K) - log r
-    logK = np.log(K)
-    dlog = dK / K[:, None] if gradient else None
+@dataclass(frozen=True)
+class Aggregate:
+    """A smooth bound of a worst value (<= 0 when the constraint is met) and its gradient over x."""
+
+    value: float
+    gradient: np.ndarray
+
+
+@dataclass(frozen=True)
+class SmoothProblem:
+    objective: Aggregate
+    constraints: tuple[Aggregate, ...]  # in FAMILIES order; variation one per rail
+
+
+@dataclass(frozen=True)
+class _Terms:
+    """What the aggregates are made of at one x: dev, log K and their x-derivatives."""
+
+    dev: np.ndarray
+    ddev: np.ndarray
+    logK: np.ndarray
+    dlog: np.ndarray
+
+
+def _band(problem: Problem, t: _Terms, limit: float, rho: float) -> list[Aggregate]:
+    v, w = ks(np.concatenate([t.dev - limit, -t.dev - limit]), rho)
+    n = len(t.dev)
+    return [Aggregate(v, w[:n] @ t.ddev - w[n:] @ t.ddev)]
+
+
+def _variation(problem: Problem, t: _Terms, limit: float, rho: float) -> list[Aggregate]:
+    """Per rail, in log form: KS(log K) + KS(-log K) - limit."""
+    out = []
     for idx in problem.rails.values():
-        vmax, wmax = ks(logK[idx], rho)
-        vmin, wmin = ks(-logK[idx], rho)
-        out.append(vmax + vmin - np.log(s.ratio_max))
-        if gradient:
-            grads.append(wmax @ dlog[idx] - wmin @ dlog[idx])
-    # inner / stock
-    if len(problem.pairs):
-        h = logK[problem.pairs[:, 0]] - logK[problem.pairs[:, 1]] - np.log(s.ratio_max)
-        v, w = ks(h, rho)
-        out.append(v)
-        if gradient:
-            grads.append(w @ (dlog[problem.pairs[:, 0]] - dlog[problem.pairs[:, 1]]))
-    # objective
-    if s.objective == "maxdev":
-        f, w = ks(np.concatenate([dev, -dev]), rho)
-        df = (w[: len(dev)] @ ddev - w[len(dev):] @ ddev) if gradient else None
-    elif s.objective == "rms":
-        f = float(np.sqrt(np.mean(dev**2)))
-        df = (dev @ ddev) / (len(dev) * f) if gradient else None
+        vmax, wmax = ks(t.logK[idx], rho)
+        vmin, wmin = ks(-t.logK[idx], rho)
+        out.append(Aggregate(vmax + vmin - limit, wmax @ t.dlog[idx] - wmin @ t.dlog[idx]))
+    return out
+
+
+def _inner_to_stock(problem: Problem, t: _Terms, limit: float, rho: float) -> list[Aggregate]:
+    if not len(problem.pairs):
+        return []
+    i, j = problem.pairs[:, 0], problem.pairs[:, 1]
+    v, w = ks(t.logK[i] - t.logK[j] - limit, rho)
+    return [Aggregate(v, w @ (t.dlog[i] - t.dlog[j]))]
+
+
+SMOOTH_FAMILIES = {"band": _band, "variation": _variation, "inner_to_stock": _inner_to_stock}
+
+
+def _smooth_limit(problem: Problem, family: str) -> float:
+    """The limit in the aggregates' form: the band, or the log of the ratio limit."""
+    return problem.limit(family) if family == "band" else np.log(problem.limit(family))
+
+
+def _worst(aggregates: list[Aggregate], rho: float) -> Aggregate:
+    if len(aggregates) == 1:
+        return aggregates[0]
+    f, w = ks(np.array([a.value for a in aggregates]), rho)
+    return Aggregate(f, w @ np.array([a.gradient for a in aggregates]))
+
+
+def smooth_aggregates(problem: Problem, x, rho: float) -> SmoothProblem:
+    """The objective and every constraint family as smooth aggregates (constraints <= 0) with x-gradients;
+    the objective is its family's aggregate at limit 0 (or the rms deviation)."""
+    e = problem.evaluate(x, gradient=True)
+    t = _Terms(problem.deviation(e.K), e.dK / problem.K_plain[:, None], np.log(e.K), e.dK / e.K[:, None])
+    constraints = tuple(a for family in FAMILIES
+                        for a in SMOOTH_FAMILIES[family](problem, t, _smooth_limit(problem, family), rho))
+    family = problem.objective.family
+    if family is None:  # rms
+        f = float(np.sqrt(np.mean(t.dev**2)))
+        objective = Aggregate(f, (t.dev @ t.ddev) / (len(t.dev) * f))
     else:
-        vals, gs = [], []
-        for idx in problem.rails.values():
-            vmax, wmax = ks(logK[idx], rho)
-            vmin, wmin = ks(-logK[idx], rho)
-            vals.append(vmax + vmin)
-            if gradient:
-                gs.append(wmax @ dlog[idx] - wmin @ dlog[idx])
-        f, w = ks(np.array(vals), rho)
-        df = (w @ np.array(gs)) if gradient else None
-    return f, df, np.array(out), (np.array(grads) if gradient else None)
+        objective = _worst(SMOOTH_FAMILIES[family](problem, t, 0.0, rho), rho)
+    return SmoothProblem(objective, constraints)
 
 
 # ---- SciPy ----------------------------------------------------------------------------------------------
 STALL_ITERATIONS = 5  # SLSQP iterations without any change of the point or the objective before it is stopped
 
 
-def solve_scipy(problem: Problem, x0, max_iterations: int = 60, rho=(60.0, 300.0), ftol: float = 1e-9, progress=None) -> MethodResult:
-    """SLSQP with exact gradients on KS aggregates, with a continuation in the aggregation parameter."""
-    from scipy.optimize import minimize
+class _SlsqpFunctions:
+    """SLSQP's objective and constraint callbacks at one aggregation parameter (memoised per point)."""
 
+    def __init__(self, problem: Problem, rho: float):
+        self.problem, self.rho = problem, rho
+        self._last: tuple[bytes, SmoothProblem] | None = None
+
+    def at(self, z) -> SmoothProblem:
+        key = np.asarray(z, float).tobytes()
+        if self._last is None or self._last[0] != key:
+            self._last = (key, smooth_aggregates(self.problem, z, self.rho))
+        return self._last[1]
+
+    def objective(self, z):
+        f = self.at(z).objective
+        rv, rg = self.problem.regularisation_term(z)
+        return f.value + rv, f.gradient + rg
+
+    def constraints(self, z):
+        return -np.array([a.value for a in self.at(z).constraints])
+
+    def jacobian(self, z):
+        return -np.array([a.gradient for a in self.at(z).constraints])
+
+
+class _StallStop:
+    """SLSQP callback: records the objective, reports it, and stops SLSQP when neither the point nor the
+    objective changed for STALL_ITERATIONS iterations (e.g. an incompatible linearisation)."""
+
+    def __init__(self, problem: Problem, history: list, progress, label: str):
+        self.problem, self.history, self.progress, self.label = problem, history, progress, label
+        self.last_point = None
+
+    def __call__(self, z):
+        self.history.append(self.problem.objective_value(self.problem.evaluate(z).K))
+        if self.progress:
+            self.progress(f"{self.label}: objective {self.history[-1]:.4f}")
+        last = self.history[-STALL_ITERATIONS:]
+        if len(last) == STALL_ITERATIONS and np.ptp(last) <= 1e-9 * max(abs(last[-1]), 1e-12) \
+                and np.allclose(z, self.last_point if self.last_point is not None else np.nan, rtol=1e-9, atol=0.0):
+            raise StopIteration  # SLSQP stuck: stop, keep the point
+        self.last_point = np.array(z, copy=True)
+
+
+def solve_scipy(problem: Problem, x0, max_iterations: int = 60, rho=(60.0, 300.0), ftol: float = 1e-9,
+                progress=None) -> MethodResult:
+    """SLSQP with exact gradients on KS aggregates, with a continuation in the aggregation parameter."""
     t0 = time.perf_counter()
     x = np.clip(np.asarray(x0, float), problem.lo, problem.hi)
     iterations = 0
-    history = []
+    history: list[float] = []
     message = ""
     for r in rho:
-        def fun(z, r=r):
-            f, df, _, _ = _aggregates(problem, z, r, True)
-            rv, rg = problem.regularisation(z)
-            return f + rv, df + rg
-
-        def cons(z, r=r):
-            return -_aggregates(problem, z, r, True)[2]
-
-        def cons_jac(z, r=r):
-            return -_aggregates(problem, z, r, True)[3]
-
-        stalled = []
-
-        def callback(z):
-            history.append(problem.objective_value(problem.evaluate(z).K))
-            if progress:
-                progress(f"scipy SLSQP rho={r:g}: objective {history[-1]:.4f}")
-            last = history[-STALL_ITERATIONS:]
-            if len(last) == STALL_ITERATIONS and np.ptp(last) <= 1e-9 * max(abs(last[-1]), 1e-12) \
-                    and np.allclose(z, stalled[-1] if stalled else np.nan, rtol=1e-9, atol=0.0):
-                raise StopIteration  # SLSQP stuck (e.g. an incompatible linearisation): stop, keep the point
-            stalled[:] = [np.array(z, copy=True)]
-
-        res = minimize(fun, x, jac=True, method="SLSQP", bounds=list(zip(problem.lo, problem.hi)),
-                       constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}], callback=callback,
+        fns = _SlsqpFunctions(problem, r)
+        res = minimize(fns.objective, x, jac=True, method="SLSQP", bounds=list(zip(problem.lo, problem.hi)),
+                       constraints=[{"type": "ineq", "fun": fns.constraints, "jac": fns.jacobian}],
+                       callback=_StallStop(problem, history, progress, f"scipy SLSQP rho={r:g}"),
                        options={"maxiter": max_iterations, "ftol": ftol})
         x = np.clip(res.x, problem.lo, problem.hi)
         iterations += int(res.nit)
         message = str(res.message)
-    return MethodResult(x, iterations, message, time.perf_counter() - t0, history)
-
-
-def penalised(problem: Problem, x) -> float:
-    """Exact objective plus a large penalty on the worst constraint violation (for global search)."""
-    K = problem.evaluate(x).K
-    viol = max(0.0, *(-m["margin"] for m in problem.margins(K).values()))
-    return problem.objective_value(K) + 10.0 * viol
+    return MethodResult(x, iterations, message, time.perf_counter() - t0, tuple(history))
 
 
 def solve_global(problem: Problem, x0, max_iterations: int = 30, seed: int = 0, progress=None) -> MethodResult:
     """scipy.optimize.differential_evolution over the variables (class values), exact penalised objective,
     polished by SLSQP from the best member."""
-    from scipy.optimize import differential_evolution
-
     t0 = time.perf_counter()
     history = []
 
-    def cb(xk, convergence=None):
-        history.append(penalised(problem, xk))
+    def record(xk, convergence=None):
+        history.append(problem.penalised(xk))
         if progress:
             progress(f"scipy differential evolution: {history[-1]:.4f}")
 
-    res = differential_evolution(lambda z: penalised(problem, z), list(zip(problem.lo, problem.hi)),
-                                 maxiter=max_iterations, popsize=8, seed=seed, x0=np.clip(x0, problem.lo, problem.hi),
-                                 tol=1e-6, polish=False, callback=cb)
+    res = differential_evolution(problem.penalised, list(zip(problem.lo, problem.hi)), maxiter=max_iterations,
+                                 popsize=8, seed=seed, x0=np.clip(x0, problem.lo, problem.hi), tol=1e-6,
+                                 polish=False, callback=record)
     polished = solve_scipy(problem, res.x, max_iterations=30)
-    x = polished.x if penalised(problem, polished.x) <= res.fun else res.x
+    x = polished.x if problem.penalised(polished.x) <= res.fun else res.x
     return MethodResult(x, int(res.nit) + polished.iterations, f"{res.message}; polished: {polished.message}",
-                        time.perf_counter() - t0, history + polished.history)
+                        time.perf_counter() - t0, tuple(history) + polished.history)
 
 
 # ---- CasADi / IPOPT ---------------------------------------------------------------------------------------
-def _casadi_callback(problem: Problem, pattern):
+class _StiffnessJacobian(ca.Callback):
+    """(x, K) -> dK/dx / K_SCALE in a fixed sparsity."""
+
+    def __init__(self, name, problem: Problem, sparsity, rows, cols, opts=None):
+        ca.Callback.__init__(self)
+        self.problem, self.sparsity, self.rows, self.cols = problem, sparsity, rows, cols
+        self.construct(name, opts or {})
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.problem.n, 1) if i == 0 else ca.Sparsity.dense(len(self.problem.points), 1)
+
+    def get_sparsity_out(self, i):
+        return self.sparsity
+
+    def eval(self, arg):
+        J = self.problem.evaluate(np.array(arg[0]).ravel(), gradient=True).dK / K_SCALE
+        return [ca.DM(self.sparsity, J[self.rows, self.cols])]
+
+
+class _Stiffness(ca.Callback):
+    """x ((kN/mm)/m) -> K / K_SCALE at every point of the problem, with the exact Jacobian."""
+
+    def __init__(self, name, problem: Problem, pattern, opts=None):
+        ca.Callback.__init__(self)
+        self.problem = problem
+        self.sparsity = ca.Sparsity(len(problem.points), problem.n, pattern.indptr.tolist(), pattern.indices.tolist())
+        self.rows, self.cols = _csc_entries(pattern)
+        self.construct(name, opts or {})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.problem.n, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(len(self.problem.points), 1)
+
+    def eval(self, arg):
+        return [self.problem.evaluate(np.array(arg[0]).ravel()).K / K_SCALE]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jacobian = _StiffnessJacobian(name, self.problem, self.sparsity, self.rows, self.cols, opts)
+        return self._jacobian  # keep a reference alive
+
+
+def stiffness_callback(problem: Problem, pattern: sp.csc_matrix) -> ca.Callback:
     """x ((kN/mm)/m) -> K / K_SCALE at every point, with the exact adjoint Jacobian in the fixed sparsity
     `pattern` (scipy csc: a pad's influence vanishes beyond the gradient window)."""
-    import casadi as ca
-
-    n, m = problem.n, len(problem.points)
-    sparsity = ca.Sparsity(m, n, pattern.indptr.tolist(), pattern.indices.tolist())
-
-    class Jac(ca.Callback):
-        def __init__(self, name, opts=None):
-            ca.Callback.__init__(self)
-            self.construct(name, opts or {})
-
-        def get_n_in(self):
-            return 2
-
-        def get_n_out(self):
-            return 1
-
-        def get_sparsity_in(self, i):
-            return ca.Sparsity.dense(n, 1) if i == 0 else ca.Sparsity.dense(m, 1)
-
-        def get_sparsity_out(self, i):
-            return sparsity
-
-        def eval(self, arg):
-            J = problem.evaluate(np.array(arg[0]).ravel(), gradient=True).dK / K_SCALE
-            return [ca.DM(sparsity, J[rows, cols])]
-
-    rows, cols = _csc_entries(pattern)
-
-    class Stiffness(ca.Callback):
-        def __init__(self, name, opts=None):
-            ca.Callback.__init__(self)
-            self.construct(name, opts or {})
-
-        def get_n_in(self):
-            return 1
-
-        def get_n_out(self):
-            return 1
-
-        def get_sparsity_in(self, i):
-            return ca.Sparsity.dense(n, 1)
-
-        def get_sparsity_out(self, i):
-            return ca.Sparsity.dense(m, 1)
-
-        def eval(self, arg):
-            return [problem.evaluate(np.array(arg[0]).ravel()).K / K_SCALE]
-
-        def has_jacobian(self):
-            return True
-
-        def get_jacobian(self, name, inames, onames, opts):
-            self._jac = Jac(name, opts)  # keep a reference alive
-            return self._jac
-
-    return Stiffness("stiffness")
+    return _Stiffness("stiffness", problem, pattern)
 
 
 def _csc_entries(pattern):
@@ -229,31 +282,30 @@ def _csc_entries(pattern):
     return pattern.indices, cols
 
 
-def solve_casadi(problem: Problem, x0, max_iterations: int = 150, progress=None,
-                 stiffness_variables: bool | None = None) -> MethodResult:
-    """IPOPT on the full constraint set, the evaluator as a casadi.Callback with the exact adjoint Jacobian;
-    epigraph variables carry the max and min; limited-memory Hessian.
+@dataclass(frozen=True)
+class _Nlp:
+    """IPOPT's problem: variables z = [x / X_SCALE, (K / K_SCALE), a, t], objective f, rows lbg <= g <= ubg."""
 
-    Many variables (per plate): the stiffness at every point is a variable tied to the evaluator by an
-    equality, so the Jacobian stays sparse and the band is a bound. Few variables (per class): the
-    constraints are written in x directly (a small dense Jacobian)."""
-    import casadi as ca
-    import scipy.sparse as sp
+    z: ca.MX
+    f: ca.MX
+    g: ca.MX
+    lbg: np.ndarray
+    ubg: np.ndarray
+    n_rails: int
 
-    t0 = time.perf_counter()
-    s = problem.s
-    x_start = np.clip(np.asarray(x0, float), problem.lo, problem.hi)
-    e0 = problem.evaluate(x_start, gradient=True)
-    pattern = sp.csc_matrix(e0.dK != 0.0)
-    f_K = _casadi_callback(problem, pattern)
+
+def _casadi_nlp(problem: Problem, f_K, use_k: bool) -> _Nlp:
+    """Every constraint row; epigraph variables a (log of each rail's minimum stiffness) and t (the
+    objective's family worst value)."""
+    s = problem.settings
+    family = problem.objective.family
     m = len(problem.points)
-    use_k = problem.n > 50 if stiffness_variables is None else stiffness_variables
     xs_ = ca.MX.sym("x", problem.n)  # pad moduli / X_SCALE: O(1) for the quasi-Newton model
     x = xs_ * X_SCALE
     Kv = ca.MX.sym("K", m) if use_k else f_K(x)  # stiffness / K_SCALE at every point
     rails = list(problem.rails.values())
-    a = ca.MX.sym("a", len(rails))  # log of each rail's minimum stiffness
-    t = ca.MX.sym("t")  # epigraph of the objective (maxdev, ratio)
+    a = ca.MX.sym("a", len(rails))
+    t = ca.MX.sym("t")
     K = Kv * K_SCALE
     dev = K / ca.DM(problem.K_plain) - 1
     logK = ca.log(K)
@@ -267,7 +319,7 @@ def solve_casadi(problem: Problem, x0, max_iterations: int = 150, progress=None,
         g.append(li - a[r])  # a_r <= log K_i <= a_r + log(limit)
         lbg += [0.0] * len(idx)
         ubg += [log_r] * len(idx)
-        if s.objective == "ratio":
+        if family == "variation":
             g.append(li - a[r] - t)
             lbg += [-np.inf] * len(idx)
             ubg += [0.0] * len(idx)
@@ -275,40 +327,65 @@ def solve_casadi(problem: Problem, x0, max_iterations: int = 150, progress=None,
         g.append(logK[problem.pairs[:, 0].tolist()] - logK[problem.pairs[:, 1].tolist()])
         lbg += [-np.inf] * len(problem.pairs)
         ubg += [log_r] * len(problem.pairs)
-    if s.objective == "maxdev":
+    if family == "band":
         g += [dev - t, -dev - t]
         lbg += [-np.inf] * (2 * m)
         ubg += [0.0] * (2 * m)
-        f = t
-    elif s.objective == "rms":
-        f = ca.sqrt(ca.sumsqr(dev) / m + 1e-12)
-    else:
-        f = t
-    if problem.reg_weight:
-        f = f + problem.reg_weight * ca.sumsqr((x - ca.DM(problem.x_ref)) / ca.DM(problem.x_ref)) / problem.n
+    f = ca.sqrt(ca.sumsqr(dev) / m + 1e-12) if family is None else t
+    reg = problem.regularisation
+    if reg.weight:
+        f = f + reg.weight * ca.sumsqr((x - ca.DM(reg.x_ref)) / ca.DM(reg.x_ref)) / problem.n
     z = ca.vertcat(xs_, Kv, a, t) if use_k else ca.vertcat(xs_, a, t)
-    opts = {"ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": max_iterations,
-            "ipopt.print_level": 5 if __import__("os").environ.get("PADOPT_IPOPT_LOG") else 0, "print_time": False, "ipopt.tol": 1e-5, "ipopt.acceptable_tol": 1e-4,
-            "ipopt.acceptable_iter": 5, "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes"}
-    solver = ca.nlpsol("pads", "ipopt", {"x": z, "f": f, "g": ca.vertcat(*g)}, opts)
+    return _Nlp(z, f, ca.vertcat(*g), np.array(lbg, float), np.array(ubg, float), len(rails))
+
+
+def _casadi_start(problem: Problem, x_start, e0, use_k: bool):
+    """(z0, lower bounds, upper bounds) of IPOPT's variables from the start x and its evaluation e0."""
+    s = problem.settings
+    rails = list(problem.rails.values())
     logK0 = np.log(e0.K)
     a0 = [logK0[idx].min() for idx in rails]
-    t_start = problem.objective_value(e0.K) if s.objective != "ratio" else float(np.log(max(
-        problem.variation(e0.K).values())))
-    band_lo = problem.K_plain * (1 - s.band) / K_SCALE
-    band_hi = problem.K_plain * (1 + s.band) / K_SCALE
+    t_start = problem.objective_value(e0.K)
+    if problem.objective.family == "variation":
+        t_start = float(np.log(t_start))
+    free = [-np.inf] * len(rails), [np.inf] * len(rails)
     if use_k:
+        band_lo = problem.K_plain * (1 - s.band) / K_SCALE
+        band_hi = problem.K_plain * (1 + s.band) / K_SCALE
         z0 = np.concatenate([x_start / X_SCALE, np.clip(e0.K / K_SCALE, band_lo, band_hi), a0, [t_start]])
-        lbz = np.concatenate([problem.lo / X_SCALE, band_lo, [-np.inf] * len(rails), [0.0]])
-        ubz = np.concatenate([problem.hi / X_SCALE, band_hi, [np.inf] * len(rails), [np.inf]])
+        lbz = np.concatenate([problem.lo / X_SCALE, band_lo, free[0], [0.0]])
+        ubz = np.concatenate([problem.hi / X_SCALE, band_hi, free[1], [np.inf]])
     else:
         z0 = np.concatenate([x_start / X_SCALE, a0, [t_start]])
-        lbz = np.concatenate([problem.lo / X_SCALE, [-np.inf] * len(rails), [0.0]])
-        ubz = np.concatenate([problem.hi / X_SCALE, [np.inf] * len(rails), [np.inf]])
-    sol = solver(x0=z0, lbx=lbz, ubx=ubz, lbg=np.array(lbg, float), ubg=np.array(ubg, float))
+        lbz = np.concatenate([problem.lo / X_SCALE, free[0], [0.0]])
+        ubz = np.concatenate([problem.hi / X_SCALE, free[1], [np.inf]])
+    return z0, lbz, ubz
+
+
+def solve_casadi(problem: Problem, x0, max_iterations: int = 150, progress=None,
+                 stiffness_variables: bool | None = None) -> MethodResult:
+    """IPOPT on the full constraint set, the evaluator as a casadi.Callback with the exact adjoint Jacobian;
+    epigraph variables carry the max and min; limited-memory Hessian.
+
+    Many variables (per plate): the stiffness at every point is a variable tied to the evaluator by an
+    equality, so the Jacobian stays sparse and the band is a bound. Few variables (per class): the
+    constraints are written in x directly (a small dense Jacobian)."""
+    t0 = time.perf_counter()
+    x_start = np.clip(np.asarray(x0, float), problem.lo, problem.hi)
+    e0 = problem.evaluate(x_start, gradient=True)
+    f_K = stiffness_callback(problem, sp.csc_matrix(e0.dK != 0.0))
+    use_k = problem.n > 50 if stiffness_variables is None else stiffness_variables
+    nlp = _casadi_nlp(problem, f_K, use_k)
+    opts = {"ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": max_iterations,
+            "ipopt.print_level": 5 if os.environ.get("PADOPT_IPOPT_LOG") else 0, "print_time": False,
+            "ipopt.tol": 1e-5, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
+            "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes"}
+    solver = ca.nlpsol("pads", "ipopt", {"x": nlp.z, "f": nlp.f, "g": nlp.g}, opts)
+    z0, lbz, ubz = _casadi_start(problem, x_start, e0, use_k)
+    sol = solver(x0=z0, lbx=lbz, ubx=ubz, lbg=nlp.lbg, ubg=nlp.ubg)
     stats = solver.stats()
     xs = np.clip(np.array(sol["x"]).ravel()[: problem.n] * X_SCALE, problem.lo, problem.hi)
-    history = [problem.objective_value(problem.evaluate(xs).K)]
+    history = (problem.objective_value(problem.evaluate(xs).K),)
     if progress:
         progress(f"casadi IPOPT: {stats.get('return_status')}, objective {history[-1]:.4f}")
     return MethodResult(xs, int(stats.get("iter_count", 0)), str(stats.get("return_status")),
@@ -316,92 +393,123 @@ def solve_casadi(problem: Problem, x0, max_iterations: int = 150, progress=None,
 
 
 # ---- sequential convex programming ------------------------------------------------------------------------
-def _step_rows(problem: Problem, K, J, x, radius):
-    """The linearised step over z = [dx (n), y (m) = J dx the stiffness change, a (one per rail), t, slack]:
-    inequalities G z <= h (each row touches y diagonally), the equality J dx - y = 0 (J is sparse: the
-    influence of a pad vanishes beyond the gradient window), bounds, the cost vector, and for rms the
-    least-squares part. Returns (G, h, E, c, lb, ub, lsq) with scipy.sparse G and E."""
-    import scipy.sparse as sp
+STEP_VIOLATION_TOL = 1e-6  # relative constraint violation under which a small step certifies convergence
 
-    st = problem.s
+
+@dataclass(frozen=True)
+class LeastSquares:
+    """The rms objective's linearised deviation: ||weight * y - target|| / sqrt(count), y = z[first:]."""
+
+    weight: np.ndarray
+    target: np.ndarray
+    first: int
+    count: int
+
+
+@dataclass(frozen=True)
+class StepRows:
+    """The linearised step over z = [dx (n), y (m) = J dx / K_SCALE, a (one per rail), t, slack]:
+    inequalities G z <= h, equality E z = 0, bounds lb <= z <= ub, cost c.z (+ lsq for rms)."""
+
+    G: sp.csr_matrix
+    h: np.ndarray
+    E: sp.csr_matrix
+    c: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    lsq: LeastSquares | None
+
+
+class _RowBuilder:
+    """Collects rows ycoef*y[pts] (+ ycoef2*y[pts2]) + a_coef*a[a_idx] + t_coef*t + s_coef*slack <= rhs."""
+
+    def __init__(self, iy: int, ia: int, it: int, isl: int):
+        self.iy, self.ia, self.it, self.isl = iy, ia, it, isl
+        self.rows, self.cols, self.vals, self.h = [], [], [], []
+        self.count = 0
+
+    def add(self, pts, ycoef, rhs, a_idx=None, a_coef=0.0, t_coef=0.0, s_coef=-1.0, pts2=None, ycoef2=None):
+        k = len(pts)
+        r = self.count + np.arange(k)
+        parts = [(r, self.iy + pts, np.asarray(ycoef) * K_SCALE)]  # y is in units of K_SCALE (N/m)
+        if pts2 is not None:
+            parts.append((r, self.iy + pts2, np.asarray(ycoef2) * K_SCALE))
+        if a_idx is not None:
+            parts.append((r, self.ia + a_idx, np.full(k, a_coef)))
+        if t_coef:
+            parts.append((r, np.full(k, self.it), np.full(k, t_coef)))
+        if s_coef:
+            parts.append((r, np.full(k, self.isl), np.full(k, s_coef)))
+        for rr, cc, vv in parts:
+            self.rows.append(rr)
+            self.cols.append(cc)
+            self.vals.append(np.broadcast_to(vv, (k,)).astype(float))
+        self.h.append(np.broadcast_to(rhs, (k,)).astype(float))
+        self.count += k
+
+    def matrix(self, n_columns: int) -> sp.csr_matrix:
+        return sp.csr_matrix((np.concatenate(self.vals), (np.concatenate(self.rows), np.concatenate(self.cols))),
+                             shape=(self.count, n_columns))
+
+
+def step_rows(problem: Problem, K, J, x, radius) -> StepRows:
+    """The step problem at x (stiffness K, Jacobian J = dK/dx) in a box trust region of `radius`: each row
+    is the first-order model of one constraint (or epigraph) row, with slack on the constraints. Upper
+    band rows are linearised in the compliance 1/K (conservative), all ratios in log K. J is sparse."""
+    st = problem.settings
+    family = problem.objective.family
     n, m = problem.n, len(K)
     rails = list(problem.rails.values())
     nr = len(rails)
     iy, ia, it, isl = n, n + m, n + m + nr, n + m + nr + 1
-    nz = isl + 1
+    rows = _RowBuilder(iy, ia, it, isl)
     Kp = problem.K_plain
-    rows, cols, vals, h = [], [], [], []
-    count = [0]
-
-    def add(pts, ycoef, rhs, a_idx=None, a_coef=0.0, t_coef=0.0, s_coef=-1.0, pts2=None, ycoef2=None):
-        """Rows r: ycoef*y[pts] (+ ycoef2*y[pts2]) + a_coef*a[a_idx] + t_coef*t + s_coef*slack <= rhs."""
-        k = len(pts)
-        r = count[0] + np.arange(k)
-        parts = [(r, iy + pts, np.asarray(ycoef) * K_SCALE)]  # y is in units of K_SCALE (N/m)
-        if pts2 is not None:
-            parts.append((r, iy + pts2, np.asarray(ycoef2) * K_SCALE))
-        if a_idx is not None:
-            parts.append((r, ia + a_idx, np.full(k, a_coef)))
-        if t_coef:
-            parts.append((r, np.full(k, it), np.full(k, t_coef)))
-        if s_coef:
-            parts.append((r, np.full(k, isl), np.full(k, s_coef)))
-        for rr, cc, vv in parts:
-            rows.append(rr)
-            cols.append(cc)
-            vals.append(np.broadcast_to(vv, (k,)).astype(float))
-        h.append(np.broadcast_to(rhs, (k,)).astype(float))
-        count[0] += k
-
     allp = np.arange(m)
     k0 = K / Kp
-    add(allp, -1.0 / Kp, k0 - (1 - st.band))  # lower band: K + y >= (1 - band) Kp
+    rows.add(allp, -1.0 / Kp, k0 - (1 - st.band))  # lower band: K + y >= (1 - band) Kp
     U = Kp * (1 + st.band)
     # upper band on the compliance c = 1/K (convex in the pads): (c - y/K^2) U >= 1, conservative
-    add(allp, U / K**2, U / K - 1.0)
+    rows.add(allp, U / K**2, U / K - 1.0)
     L = np.log(K)
     log_r = np.log(st.ratio_max)
     for r, idx in enumerate(rails):
         a_idx = np.full(len(idx), r)
-        add(idx, -1.0 / K[idx], L[idx], a_idx, 1.0)  # a_r <= L + y/K
-        add(idx, 1.0 / K[idx], log_r - L[idx], a_idx, -1.0)  # L + y/K <= a_r + log r
-        if st.objective == "ratio":
-            add(idx, 1.0 / K[idx], -L[idx], a_idx, -1.0, t_coef=-1.0, s_coef=0.0)
+        rows.add(idx, -1.0 / K[idx], L[idx], a_idx, 1.0)  # a_r <= L + y/K
+        rows.add(idx, 1.0 / K[idx], log_r - L[idx], a_idx, -1.0)  # L + y/K <= a_r + log r
+        if family == "variation":
+            rows.add(idx, 1.0 / K[idx], -L[idx], a_idx, -1.0, t_coef=-1.0, s_coef=0.0)
     if len(problem.pairs):
         i, j = problem.pairs[:, 0], problem.pairs[:, 1]
-        add(i, 1.0 / K[i], log_r - (L[i] - L[j]), pts2=j, ycoef2=-1.0 / K[j])
-    if st.objective == "maxdev":
-        add(allp, 1.0 / Kp, 1.0 - k0, t_coef=-1.0, s_coef=0.0)
-        add(allp, -1.0 / Kp, k0 - 1.0, t_coef=-1.0, s_coef=0.0)
-    G = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(count[0], nz))
-    Js = sp.csr_matrix(J / K_SCALE)
-    E = sp.hstack([Js, -sp.identity(m), sp.csr_matrix((m, nr + 2))]).tocsr()
+        rows.add(i, 1.0 / K[i], log_r - (L[i] - L[j]), pts2=j, ycoef2=-1.0 / K[j])
+    if family == "band":
+        rows.add(allp, 1.0 / Kp, 1.0 - k0, t_coef=-1.0, s_coef=0.0)
+        rows.add(allp, -1.0 / Kp, k0 - 1.0, t_coef=-1.0, s_coef=0.0)
+    nz = isl + 1
+    E = sp.hstack([sp.csr_matrix(J / K_SCALE), -sp.identity(m), sp.csr_matrix((m, nr + 2))]).tocsr()
     c = np.zeros(nz)
     c[isl] = 10.0
-    if st.objective in ("maxdev", "ratio"):
+    if family is not None:
         c[it] = 1.0
     lb = np.concatenate([np.maximum(-radius, problem.lo - x), np.full(m + nr + 1, -np.inf), [0.0]])
     ub = np.concatenate([np.minimum(radius, problem.hi - x), np.full(m + nr + 2, np.inf)])
-    lsq = (K_SCALE / Kp, 1.0 - k0, iy, m) if st.objective == "rms" else None
-    return G, np.concatenate(h), E, c, lb, ub, lsq
+    lsq = LeastSquares(K_SCALE / Kp, 1.0 - k0, iy, m) if family is None else None
+    return StepRows(rows.matrix(nz), np.concatenate(rows.h), E, c, lb, ub, lsq)
 
 
-def _solve_step(G, h, E, c, lb, ub, lsq, reg=None):
-    """One step problem with cvxpy + Clarabel: minimise c.z (+ the rms term, + the regularisation
+def _solve_step(step: StepRows, x, reg: Regularisation):
+    """One step problem at x with cvxpy + Clarabel: minimise c.z (+ the rms term, + the regularisation
     w/n ||(x + dx - x_ref)/x_ref||^2) s.t. G z <= h, E z = 0, lb <= z <= ub."""
-    import cvxpy as cp
-
-    z = cp.Variable(len(c))
-    obj = c @ z
-    if reg is not None:
-        w, x, x_ref = reg
+    z = cp.Variable(len(step.c))
+    obj = step.c @ z
+    if reg.weight:
         n = len(x)
-        obj = obj + w * cp.sum_squares(cp.multiply(1.0 / x_ref, x + z[:n] - x_ref)) / n
-    if lsq is not None:  # rms of the linearised deviation: ||(K + y)/Kp - 1|| / sqrt(m)
-        w, b, iy, m = lsq
-        obj = obj + cp.norm(cp.multiply(w, z[iy:iy + m]) - b, 2) / np.sqrt(m)
+        obj = obj + reg.weight * cp.sum_squares(cp.multiply(1.0 / reg.x_ref, x + z[:n] - reg.x_ref)) / n
+    if step.lsq is not None:  # rms of the linearised deviation: ||(K + y)/Kp - 1|| / sqrt(m)
+        q = step.lsq
+        obj = obj + cp.norm(cp.multiply(q.weight, z[q.first:q.first + q.count]) - q.target, 2) / np.sqrt(q.count)
+    lb, ub = step.lb, step.ub
     fl, fu = np.isfinite(lb), np.isfinite(ub)
-    cons = [G @ z <= h, E @ z == 0, z[np.nonzero(fl)[0]] >= lb[fl], z[np.nonzero(fu)[0]] <= ub[fu]]
+    cons = [step.G @ z <= step.h, step.E @ z == 0, z[np.nonzero(fl)[0]] >= lb[fl], z[np.nonzero(fu)[0]] <= ub[fu]]
     prob = cp.Problem(cp.Minimize(obj), cons)
     # QDLDL: measured 5x faster than the supernodal default on these step problems (2 cores). An inaccurate
     # solve (cvxpy warns, status optimal_inaccurate) is not an error here: the caller keeps a step only if
@@ -410,6 +518,28 @@ def _solve_step(G, h, E, c, lb, ub, lsq, reg=None):
         warnings.filterwarnings("ignore", message="Solution may be inaccurate")
         prob.solve(solver=cp.CLARABEL, direct_solve_method="qdldl")
     return prob, z
+
+
+class _Merit:
+    """The convex method's exact merit: objective + regularisation + mu * relative violation."""
+
+    def __init__(self, problem: Problem, mu: float = 10.0):
+        self.problem, self.mu = problem, mu
+
+    def __call__(self, z) -> tuple[float, float]:
+        K = self.problem.evaluate(z).K
+        margins = self.problem.margins(K)
+        viol = violation(margins, relative=True)
+        return self.problem.objective_value(K, margins) + self.problem.regularisation_term(z)[0] + self.mu * viol, viol
+
+
+def _stop_message(viol: float, predicted: float, phi: float, radius: float, tol: float) -> str | None:
+    if viol <= STEP_VIOLATION_TOL and predicted <= tol * max(abs(phi), 1e-12):
+        return "converged: certified step (predicted improvement below tolerance, constraints met)"
+    if radius < tol:
+        return "stopped: trust region below tolerance" + ("" if viol <= STEP_VIOLATION_TOL else
+                                                          ", constraints still violated")
+    return None
 
 
 def solve_convex(problem: Problem, x0, max_iterations: int = 40, radius: float = 20.0, tol: float = 1e-3,
@@ -422,17 +552,9 @@ def solve_convex(problem: Problem, x0, max_iterations: int = 40, radius: float =
     box trust region with an exact merit test keeps the steps honest. Stops on a small certified step:
     the predicted improvement below `tol` (relative) with the true constraints met, or the trust region
     below `tol` ((kN/mm)/m)."""
-    import cvxpy as cp
-
     t0 = time.perf_counter()
     x = np.clip(np.asarray(x0, float), problem.lo, problem.hi)
-    mu = 10.0
-
-    def merit(z):
-        K = problem.evaluate(z).K
-        viol = max(0.0, *(-m["margin"] / m["limit"] for m in problem.margins(K).values()))
-        return problem.objective_value(K) + problem.regularisation(z)[0] + mu * viol, viol
-
+    merit = _Merit(problem)
     phi, viol = merit(x)
     history = [phi]
     iterations = 0
@@ -442,8 +564,7 @@ def solve_convex(problem: Problem, x0, max_iterations: int = 40, radius: float =
         iterations = it + 1
         e = problem.evaluate(x, gradient=True)
         try:
-            reg = (problem.reg_weight, x, problem.x_ref) if problem.reg_weight else None
-            step_problem, z = _solve_step(*_step_rows(problem, e.K, e.dK, x, radius), reg=reg)
+            step_problem, z = _solve_step(step_rows(problem, e.K, e.dK, x, radius), x, problem.regularisation)
         except cp.error.SolverError as exc:  # reported, not raised
             message = f"Clarabel failed: {exc}"
             break
@@ -466,16 +587,13 @@ def solve_convex(problem: Problem, x0, max_iterations: int = 40, radius: float =
         if progress:
             progress(f"convex step {iterations}: objective {problem.objective_value(problem.evaluate(x).K):.4f}, "
                      f"violation {viol:.2e}, trust radius {radius:.3g}")
-        if viol <= 1e-6 and predicted <= tol * max(abs(phi), 1e-12):
-            message = "converged: certified step (predicted improvement below tolerance, constraints met)"
-            break
-        if radius < tol:
-            message = "stopped: trust region below tolerance" + ("" if viol <= 1e-6 else
-                                                                  ", constraints still violated")
+        stop = _stop_message(viol, predicted, phi, radius, tol)
+        if stop:
+            message = stop
             break
     if inaccurate:
         message += f"; {inaccurate} step problem(s) solved inaccurately (kept only where the exact merit improved)"
-    return MethodResult(x, iterations, message, time.perf_counter() - t0, history)
+    return MethodResult(x, iterations, message, time.perf_counter() - t0, tuple(history))
 
 
 METHODS = {"scipy": solve_scipy, "casadi": solve_casadi, "convex": solve_convex}

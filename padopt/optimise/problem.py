@@ -2,30 +2,50 @@
 
 Variables x: pad moduli in (kN/mm)/m (scaled SI), either one per design plate or one per class through a
 class map; plates outside the variables keep fixed moduli. At every output point i inside the turnout,
-on the stock and inner rail of both routes, with dev_i = K_i / K_plain_i - 1:
+on the stock and inner rail of both routes, with dev_i = K_i / K_plain_i - 1, three constraint families:
 
-    band:        |dev_i| <= band
-    variation:   max K / min K <= ratio_max on every rail
-    inner/stock: K_inner(x) / K_stock(x) <= ratio_max at every position
-    objective:   maxdev = max |dev_i|, rms = sqrt(mean dev_i^2), ratio = max over rails of max K / min K
+    band:            |dev_i| <= band
+    variation:       max K / min K <= ratio_max on every rail
+    inner_to_stock:  K_inner(x) / K_stock(x) <= ratio_max at every position
 
-Only the pads under base plates change. Everything is computed from one Evaluator (exact adjoint
-gradients); `margins` reports each constraint's worst value and where it binds.
+The objective is the worst value of one family (maxdev: the band's max |dev_i|; ratio: the variation's
+largest max K / min K) or the rms of dev_i (`OBJECTIVES`). Every method reads these definitions; they
+differ only in how they represent them (smooth aggregates, every row, linearised rows). A constraint is
+met when its margin (limit - worst) is at least -FEASIBILITY_TOL (`feasible`, `misses`).
+
+Everything is computed from one Evaluator (exact adjoint gradients, the evaluator's class map).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
 from padopt.design.metrics import plain_stiffness_at
 from padopt.design.model import design_plates
-from padopt.fe.evaluator import Evaluator
+from padopt.errors import InputError
+from padopt.fe.evaluator import ClassMap, Evaluator
 from padopt.fe.profile import SIDES
 
 SCALE = 1e6  # x is in (kN/mm)/m = 1e6 N/m per m
-OBJECTIVES = ("maxdev", "rms", "ratio")
+FAMILIES = ("band", "variation", "inner_to_stock")
+# a margin (limit - worst, in the limit's units) >= -FEASIBILITY_TOL meets the constraint: the round-off of
+# the stiffness and ratios, far below the 0.5 % / 0.01 steps in which limits are reported
+FEASIBILITY_TOL = 1e-9
+PENALTY = 10.0  # weight of the worst constraint violation in the penalised objective
+
+
+@dataclass(frozen=True)
+class Objective:
+    """What is minimised: the worst value of a constraint family, or (family None) the rms deviation."""
+
+    name: str
+    family: str | None
+
+
+OBJECTIVES = {"maxdev": Objective("maxdev", "band"), "rms": Objective("rms", None),
+              "ratio": Objective("ratio", "variation")}
 
 
 @dataclass(frozen=True)
@@ -40,8 +60,6 @@ class Settings:
     objective: str = "maxdev"
 
     def __post_init__(self):
-        from padopt.errors import InputError
-
         checks = [("band", self.band > 0), ("ratio_max", self.ratio_max > 1), ("max_classes", self.max_classes >= 0),
                   ("grid", 0 < self.grid_step and 0 < self.grid_lo < self.grid_hi), ("min_run", self.min_run >= 1),
                   ("objective", self.objective in OBJECTIVES)]
@@ -51,99 +69,135 @@ class Settings:
                                  entry=f"--{name.replace('_', '-')}")
 
 
-@dataclass
+@dataclass(frozen=True)
+class Regularisation:
+    """weight/n * sum((x - x_ref)/x_ref)^2: a pull towards reference pads (x_ref in (kN/mm)/m)."""
+
+    weight: float
+    x_ref: np.ndarray
+
+
+@dataclass(frozen=True)
 class Evaluation:
-    x: np.ndarray
-    K: np.ndarray  # N/m at points
+    x: np.ndarray  # (kN/mm)/m
+    K: np.ndarray  # N/m at the problem's points
     dK: np.ndarray | None  # d K / d x (N/m per (kN/mm)/m)
-    values: dict = field(default_factory=dict)
+
+
+def feasible(margins: dict) -> bool:
+    """Every constraint of a `Problem.margins` report met."""
+    return not any(misses(m) for m in margins.values())
+
+
+def misses(margin: dict) -> bool:
+    """One constraint of a margins report not met."""
+    return margin["margin"] < -FEASIBILITY_TOL
+
+
+def violation(margins: dict, relative: bool = False) -> float:
+    """The worst constraint violation (>= 0): -margin, or -margin / limit if relative."""
+    return max(0.0, *(-m["margin"] / (m["limit"] if relative else 1.0) for m in margins.values()))
+
+
+def per_plate_map(evaluator: Evaluator, fixed_moduli: np.ndarray | None = None) -> ClassMap:
+    """One variable per design plate (in design_plates order); other plates keep their moduli (N/m per m)."""
+    lay = evaluator.layout
+    plates = design_plates(lay)
+    matrix = sp.csr_matrix((np.ones(len(plates)), (plates, np.arange(len(plates)))),
+                           shape=(evaluator.model.n_plates, len(plates)))
+    names = tuple(f"plate {j} (sleeper {lay.plates[j].sleeper})" for j in plates)
+    return variable_map(evaluator, matrix, fixed_moduli, names)
+
+
+def variable_map(evaluator: Evaluator, matrix, fixed_moduli: np.ndarray | None, names: tuple[str, ...]) -> ClassMap:
+    """The ClassMap of a plates x variables matrix: plates it covers take their variable, the others
+    `fixed_moduli` (default: the layout's own pads)."""
+    matrix = sp.csr_matrix(matrix)
+    covered = np.asarray(matrix.sum(axis=1)).ravel() > 0
+    base = evaluator.k0 if fixed_moduli is None else np.asarray(fixed_moduli, float)
+    return ClassMap(matrix, np.where(covered, 0.0, base), names or tuple(f"x{i}" for i in range(matrix.shape[1])))
+
+
+def rail_points(route_pts: np.ndarray, side_pts: np.ndarray, routes) -> dict[tuple[str, str], np.ndarray]:
+    """(route, side) -> indices of that rail's points."""
+    return {(route, side): np.nonzero((route_pts == route) & (side_pts == side))[0]
+            for route in routes for side in SIDES}
+
+
+def inner_stock_pairs(rails: dict, x_pts: np.ndarray, routes) -> np.ndarray:
+    """(n, 2) indices (inner point, stock point) at equal positions of each route."""
+    pairs = []
+    for route in routes:
+        st, inn = rails[(route, "stock")], rails[(route, "inner")]
+        xs = {round(float(x_pts[i]), 9): i for i in st}
+        for i in inn:
+            j = xs.get(round(float(x_pts[i]), 9))
+            if j is not None:
+                pairs.append((i, j))
+    return np.array(pairs, dtype=int).reshape(-1, 2)
 
 
 class Problem:
     """Constraints, objective and their derivatives as functions of x, through one evaluator."""
 
-    def __init__(self, evaluator: Evaluator, settings: Settings, variable_map: sp.csr_matrix | None = None,
-                 fixed_moduli: np.ndarray | None = None, names: tuple[str, ...] | None = None):
-        self.ev = evaluator
-        self.s = settings
-        lay = evaluator.layout
-        self.layout = lay
-        n_plates = evaluator.model.n_plates
-        if variable_map is None:  # one variable per design plate
-            plates = design_plates(lay)
-            variable_map = sp.csr_matrix((np.ones(len(plates)), (plates, np.arange(len(plates)))),
-                                         shape=(n_plates, len(plates)))
-            names = tuple(f"plate {j} (sleeper {lay.plates[j].sleeper})" for j in plates)
-        self.P = sp.csr_matrix(variable_map)
-        covered = np.asarray(self.P.sum(axis=1)).ravel() > 0
-        base = evaluator.k0 if fixed_moduli is None else np.asarray(fixed_moduli, float)
-        self.fixed = np.where(covered, 0.0, base)
-        self.names = names or tuple(f"x{i}" for i in range(self.P.shape[1]))
-        self.n = self.P.shape[1]
+    def __init__(self, evaluator: Evaluator, settings: Settings, class_map: ClassMap | None = None,
+                 regularisation: Regularisation | None = None):
+        self.class_map = class_map or per_plate_map(evaluator)
+        self.evaluator = evaluator.with_class_map(self.class_map)
+        self.settings = settings
+        self.objective = OBJECTIVES[settings.objective]
+        self.layout = lay = evaluator.layout
+        self.names = self.class_map.names
+        self.n = self.class_map.matrix.shape[1]
         self.lo = np.full(self.n, settings.grid_lo)
         self.hi = np.full(self.n, settings.grid_hi)
-        inside = evaluator.inside
-        self.points = np.nonzero(inside)[0]  # indices into the evaluator's points
+        # regularisation towards reference pads (the ordinary-track pad); it makes the continuous optimum
+        # unique where pads hardly matter (see docs/optimisation.md)
+        self.regularisation = regularisation or Regularisation(0.0, np.ones(self.n))
+        self.points = np.nonzero(evaluator.inside)[0]  # indices into the evaluator's points
         self.x_pts = evaluator.point_x[self.points]
         self.route_pts = evaluator.point_route[self.points]
         self.side_pts = evaluator.point_side[self.points]
         self.K_plain = plain_stiffness_at(lay, self.x_pts)
-        # rails (route, side) as index groups into self.points order
-        self.rails = {}
-        for route in lay.routes:
-            for side in SIDES:
-                self.rails[(route, side)] = np.nonzero((self.route_pts == route) & (self.side_pts == side))[0]
-        # inner/stock pairs at equal positions
-        self.pairs = []
-        for route in lay.routes:
-            st, inn = self.rails[(route, "stock")], self.rails[(route, "inner")]
-            xs = {round(float(self.x_pts[i]), 9): i for i in st}
-            for i in inn:
-                j = xs.get(round(float(self.x_pts[i]), 9))
-                if j is not None:
-                    self.pairs.append((i, j))
-        self.pairs = np.array(self.pairs, dtype=int).reshape(-1, 2)
+        self.rails = rail_points(self.route_pts, self.side_pts, lay.routes)  # into self.points order
+        self.pairs = inner_stock_pairs(self.rails, self.x_pts, lay.routes)
         self.n_evaluations = 0
         self._cache: dict = {}
-        # regularisation towards reference pads (the ordinary-track pad): w/n sum((x - x_ref)/x_ref)^2;
-        # it makes the continuous optimum unique where pads hardly matter (see docs/optimisation.md)
-        self.reg_weight = 0.0
-        self.x_ref = np.ones(self.n)
 
-    def regularisation(self, x) -> tuple[float, np.ndarray]:
+    def with_settings(self, settings: Settings) -> Problem:
+        """The same variables and points under other limits or another objective."""
+        return Problem(self.evaluator, settings, self.class_map, self.regularisation)
+
+    def regularisation_term(self, x) -> tuple[float, np.ndarray]:
         """(value, gradient) of the regularisation term."""
-        if self.reg_weight == 0.0:
+        reg = self.regularisation
+        if reg.weight == 0.0:
             return 0.0, np.zeros(self.n)
-        r = (np.asarray(x, float) - self.x_ref) / self.x_ref
-        return float(self.reg_weight * np.mean(r**2)), 2.0 * self.reg_weight * r / (self.x_ref * self.n)
+        r = (np.asarray(x, float) - reg.x_ref) / reg.x_ref
+        return float(reg.weight * np.mean(r**2)), 2.0 * reg.weight * r / (reg.x_ref * self.n)
 
     # ---- evaluation ---------------------------------------------------------------------------------
     def moduli(self, x) -> np.ndarray:
         """Plate moduli (N/m per m) for variables x ((kN/mm)/m)."""
-        return self.fixed + self.P @ (np.asarray(x, float) * SCALE)
+        return self.evaluator.plate_moduli(np.asarray(x, float) * SCALE)
 
     def evaluate(self, x, gradient: bool = False) -> Evaluation:
-        key = (np.asarray(x, float).tobytes(), gradient)
-        if key in self._cache:
-            return self._cache[key]
-        if not gradient and (np.asarray(x, float).tobytes(), True) in self._cache:
-            return self._cache[(np.asarray(x, float).tobytes(), True)]
+        """Stiffness at the points (and dK/dx), cached for the last few x."""
+        key = np.asarray(x, float).tobytes()
+        if (key, gradient) in self._cache:
+            return self._cache[(key, gradient)]
+        if not gradient and (key, True) in self._cache:  # a gradient evaluation holds K as well
+            return self._cache[(key, True)]
         self.n_evaluations += 1
-        k = self.moduli(x)
+        k = np.asarray(x, float) * SCALE
         if gradient:
-            c, dc = self.ev.model.compliance_gradient(k)
-            out = self.ev.point_output[self.points]
-            K = 1.0 / c[out]
-            dK = -(K**2)[:, None] * (dc[out] @ self.P) * SCALE
-            dK = np.asarray(dK)
+            K, dK_dk = self.evaluator.evaluate_with_gradient(k, self.points)
+            e = Evaluation(np.array(x, float), K, dK_dk * SCALE)
         else:
-            c = self.ev.model.compliance(k)
-            K = 1.0 / c[self.ev.point_output[self.points]]
-            dK = None
-        e = Evaluation(np.array(x, float), K, dK)
+            e = Evaluation(np.array(x, float), self.evaluator.evaluate(k, self.points), None)
         if len(self._cache) > 8:
             self._cache.clear()
-        self._cache[key] = e
+        self._cache[(key, gradient)] = e
         return e
 
     # ---- measures (exact) ------------------------------------------------------------------------------
@@ -156,37 +210,50 @@ class Problem:
     def inner_to_stock(self, K) -> np.ndarray:
         return K[self.pairs[:, 0]] / K[self.pairs[:, 1]]
 
-    def objective_value(self, K) -> float:
-        dev = self.deviation(K)
-        if self.s.objective == "maxdev":
-            return float(np.abs(dev).max())
-        if self.s.objective == "rms":
-            return float(np.sqrt(np.mean(dev**2)))
-        return float(max(self.variation(K).values()))
+    def limit(self, family: str) -> float:
+        """The limit of a constraint family: the band, or the ratio limit."""
+        return self.settings.band if family == "band" else self.settings.ratio_max
+
+    def objective_value(self, K, margins: dict | None = None) -> float:
+        """The exact objective: the worst value of its family, or the rms deviation."""
+        if self.objective.family is None:
+            return float(np.sqrt(np.mean(self.deviation(K)**2)))
+        return (margins or self.margins(K))[self.objective.family]["worst"]
+
+    def penalised(self, x) -> float:
+        """Exact objective plus PENALTY times the worst constraint violation (the merit of the searches)."""
+        K = self.evaluate(x).K
+        margins = self.margins(K)
+        return self.objective_value(K, margins) + PENALTY * violation(margins)
 
     def margins(self, K) -> dict:
-        """Per constraint: the limit, the worst value, margin = limit - worst (>= 0 feasible) and where."""
+        """Per constraint family: the limit, the worst value, margin = limit - worst (>= 0 met) and where."""
+        return {"band": self._band_margin(K), "variation": self._variation_margin(K),
+                "inner_to_stock": self._inner_to_stock_margin(K)}
+
+    def _band_margin(self, K) -> dict:
         dev = self.deviation(K)
         i = int(np.argmax(np.abs(dev)))
+        limit = self.limit("band")
+        return {"limit": limit, "worst": float(abs(dev[i])), "margin": float(limit - abs(dev[i])),
+                "where": {"route": str(self.route_pts[i]), "rail": str(self.side_pts[i]),
+                          "x_m": float(self.x_pts[i]), "deviation_pct": float(dev[i] * 100)}}
+
+    def _variation_margin(self, K) -> dict:
         var = self.variation(K)
         worst_rail = max(var, key=var.get)
-        rail_idx = self.rails[worst_rail]
-        ratio = self.inner_to_stock(K)
-        j = int(np.argmax(ratio)) if len(ratio) else 0
-        return {
-            "band": {"limit": self.s.band, "worst": float(abs(dev[i])), "margin": float(self.s.band - abs(dev[i])),
-                     "where": {"route": str(self.route_pts[i]), "rail": str(self.side_pts[i]),
-                               "x_m": float(self.x_pts[i]), "deviation_pct": float(dev[i] * 100)}},
-            "variation": {"limit": self.s.ratio_max, "worst": var[worst_rail],
-                          "margin": float(self.s.ratio_max - var[worst_rail]),
-                          "where": {"route": worst_rail[0], "rail": worst_rail[1],
-                                    "x_max_m": float(self.x_pts[rail_idx[np.argmax(K[rail_idx])]]),
-                                    "x_min_m": float(self.x_pts[rail_idx[np.argmin(K[rail_idx])]])}},
-            "inner_to_stock": {"limit": self.s.ratio_max, "worst": float(ratio[j]) if len(ratio) else 1.0,
-                               "margin": float(self.s.ratio_max - (ratio[j] if len(ratio) else 1.0)),
-                               "where": {"route": str(self.route_pts[self.pairs[j, 0]]) if len(ratio) else "",
-                                         "x_m": float(self.x_pts[self.pairs[j, 0]]) if len(ratio) else 0.0}},
-        }
+        idx = self.rails[worst_rail]
+        limit = self.limit("variation")
+        return {"limit": limit, "worst": var[worst_rail], "margin": float(limit - var[worst_rail]),
+                "where": {"route": worst_rail[0], "rail": worst_rail[1],
+                          "x_max_m": float(self.x_pts[idx[np.argmax(K[idx])]]),
+                          "x_min_m": float(self.x_pts[idx[np.argmin(K[idx])]])}}
 
-    def feasible(self, K, tol: float = 1e-6) -> bool:
-        return all(m["margin"] >= -tol for m in self.margins(K).values())
+    def _inner_to_stock_margin(self, K) -> dict:
+        ratio = self.inner_to_stock(K)
+        limit = self.limit("inner_to_stock")
+        if not len(ratio):
+            return {"limit": limit, "worst": 1.0, "margin": float(limit - 1.0), "where": {"route": "", "x_m": 0.0}}
+        j = int(np.argmax(ratio))
+        return {"limit": limit, "worst": float(ratio[j]), "margin": float(limit - ratio[j]),
+                "where": {"route": str(self.route_pts[self.pairs[j, 0]]), "x_m": float(self.x_pts[self.pairs[j, 0]])}}

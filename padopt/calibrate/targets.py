@@ -1,0 +1,57 @@
+"""Calibration targets: measured (or published) stiffness at points of a route's rails, read from CSV.
+Units: x in m, stiffness in N/m inside (kN/mm in the file)."""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from padopt.errors import InputError
+
+COLUMNS = {"route", "rail", "x_m", "stiffness_kN_per_mm"}  # required; optional: weight, peak_within_m, note
+
+
+@dataclass(frozen=True)
+class Target:
+    route: str
+    rail: str  # "stock" or "inner"
+    x: float  # m
+    stiffness: float  # N/m
+    weight: float = 1.0  # 0: reported, not fitted
+    note: str = ""
+    peak_within: float = 0.0  # m; > 0: the target is the model's maximum within x +- peak_within (a peak
+    #                           whose position is known only roughly), 0: the model's value at x
+
+
+def _target(row: dict, path: Path, line: int) -> Target:
+    try:
+        x = float(row["x_m"])
+        k = float(row["stiffness_kN_per_mm"]) * 1e6
+        w = float(row.get("weight") or 1.0)
+        within = float(row.get("peak_within_m") or 0.0)
+    except ValueError as exc:
+        raise InputError(f"not a number: {exc}", source=str(path), entry=f"line {line}") from None
+    if not (k > 0 and w >= 0 and within >= 0) or not all(map(math.isfinite, (x, k, w, within))):
+        raise InputError("stiffness must be > 0, weight >= 0 (0: reported, not fitted) and peak_within_m >= 0, "
+                         "all finite", source=str(path), entry=f"line {line}")
+    if row["rail"] not in ("stock", "inner"):
+        raise InputError(f"rail must be 'stock' or 'inner', got {row['rail']!r}", source=str(path),
+                         entry=f"line {line}")
+    return Target(row["route"], row["rail"], x, k, w, row.get("note") or "", within)
+
+
+def read_targets(path: "str | Path") -> list[Target]:
+    """CSV with columns route,rail,x_m,stiffness_kN_per_mm (optional weight, peak_within_m, note); lines
+    starting with # are comments."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError("no such file", source=str(path))
+    with path.open(newline="") as f:
+        rows = csv.DictReader(line for line in f if not line.lstrip().startswith("#"))
+        if rows.fieldnames is None or not COLUMNS <= set(rows.fieldnames):
+            raise InputError(f"needs the columns {', '.join(sorted(COLUMNS))}", source=str(path), entry="header")
+        out = [_target(row, path, i) for i, row in enumerate(rows, start=2)]
+    if not out:
+        raise InputError("has no target rows", source=str(path))
+    return out

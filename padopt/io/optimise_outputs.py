@@ -1,0 +1,40 @@
+"""The optimiser's files: per design a folder with design.json, summary.json (the study's report),
+pad_table.csv and profiles.png (the original, table2 and the design); the relaxed design in relaxed/."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from padopt.design.model import Design, plate_moduli, save_design
+from padopt.errors import InputError
+from padopt.fe.evaluator import Evaluator
+from padopt.io.figures import plot_profiles
+from padopt.io.pad_table import export_pad_table
+from padopt.optimise.run import Study
+
+RELAXED_DIR = "relaxed"
+
+
+def write_design_outputs(out: Path, evaluator: Evaluator, design: Design, summary: dict) -> None:
+    """design.json, summary.json, pad_table.csv and profiles.png of one design in folder `out`."""
+    lay = evaluator.layout
+    out.mkdir(parents=True, exist_ok=True)
+    save_design(design, out / "design.json")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    export_pad_table(design, lay, "csv", out / "pad_table.csv")
+    profiles = {}
+    for name in ("original", "table2"):
+        try:  # table2 names cn18's sleepers; on other layouts it does not apply
+            profiles[name] = evaluator.profile(plate_moduli(name, lay))
+        except InputError:
+            pass
+    profiles[design.name] = evaluator.profile(plate_moduli(design, lay))
+    plot_profiles(profiles, out / "profiles.png", lay.panel_ranges_m(),
+                  title=f"{lay.name}: original, table2 and {design.name}")
+
+
+def write_study(out: Path, evaluator: Evaluator, study: Study) -> None:
+    """The optimised design's files in `out`, the relaxed design's (if any) in out/relaxed."""
+    write_design_outputs(Path(out), evaluator, study.design, study.summary)
+    if study.relaxed is not None:
+        write_design_outputs(Path(out) / RELAXED_DIR, evaluator, study.relaxed.design, study.relaxed.summary)
