@@ -17,6 +17,8 @@ accelerations also within 1e-7 m/s^2 absolute, their round-off level) and every 
 prints each difference; it exits 1 if any differ. `--ignore key track_dynamics` leaves out the confirm resume keys
 and data-file paths, which name the tree they were run in.
 `--quick` skips optimise and confirm (the slow parts) for a fast local check.
+`benchmarks/regression_record.json` is the record after issue 11 (the outputs before it, reproduced); a change
+that means to keep every result checks against it.
 """
 from __future__ import annotations
 
