@@ -77,6 +77,7 @@ def cmd_layout_plot(args) -> int:
 # ---- stiffness --------------------------------------------------------------------------------------
 def cmd_stiffness(args) -> int:
     from padopt.design.evaluate import evaluate, evaluator
+    from padopt.design.metrics import profile_metrics
     from padopt.io.figures import plot_profiles
     from padopt.io.profile_csv import write_profile_csv
 
@@ -86,14 +87,18 @@ def cmd_stiffness(args) -> int:
     if args.plot:
         lay = evaluator(args.layout).layout
         plot_profiles({args.design or "layout pads": prof}, _writable(args.plot), lay.panel_ranges_m())
+    metrics = profile_metrics(prof, evaluator(args.layout).layout)
     if args.json:
-        _print_json(prof.summary())
+        _print_json(metrics)
     else:
-        for route, entry in prof.summary().items():
+        for route in prof.routes:
+            entry = metrics[route]
             for side in ("stock", "inner"):
                 e = entry[side]
                 print(f"{route:10s} {side:6s} min {e['min_kN_per_mm']:8.2f} kN/mm  max {e['max_kN_per_mm']:8.2f} "
-                      f"kN/mm  variation {e['variation_ratio']:.3f}")
+                      f"kN/mm  variation {e['variation_ratio']:.3f}  deviation from ordinary track "
+                      f"{e['max_deviation_from_plain_pct']:6.2f} % (ordinary track {e['plain_reference_kN_per_mm']:.2f} "
+                      f"kN/mm)")
             print(f"{route:10s} max inner/stock {entry['max_inner_to_stock']:.3f}")
     return 0
 

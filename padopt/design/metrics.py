@@ -2,7 +2,9 @@
 ratio; the max inner/stock ratio; deviation from plain ("ordinary") track in %; class counts.
 
 The plain-track stiffness at a turnout point is the plain track's at the same distance from the nearest
-sleeper (the plain profile repeats every pitch), so a plain track deviates 0 % from itself.
+sleeper (the plain profile repeats every pitch), so a plain track deviates 0 % from itself. The plain track is
+the layout's own (its approach's rail, pads, plates, sleepers, ballast and pitch), not a fixed one; each rail's
+summary reports the mean of the target over its points as `plain_reference_kN_per_mm`.
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ from padopt.design.model import Design, design_plates, load_design, plate_classe
 from padopt.fe.evaluator import Evaluator
 from padopt.fe.profile import SIDES, Profile
 from padopt.layout.model import Layout
-from padopt.layout.plain import plain_track
+from padopt.layout.plain import OrdinaryTrack, ordinary_track_of
 
 
 @dataclass(frozen=True)
@@ -26,10 +28,11 @@ class PlainBay:
     stiffness: np.ndarray
 
 
-@lru_cache(maxsize=4)
-def _plain_bay(plate_length: float, pitch: float) -> PlainBay:
-    """The bay around the middle sleeper of a 60-sleeper plain track (its ends are 18 m away)."""
-    lay = plain_track(n_sleepers=60, pitch=pitch, plate_length=plate_length)
+@lru_cache(maxsize=8)
+def _plain_bay(ordinary: OrdinaryTrack) -> PlainBay:
+    """The bay around the middle sleeper of a 60-sleeper track of `ordinary` (its ends 30 pitches away)."""
+    lay = ordinary.track(n_sleepers=60)
+    pitch = ordinary.pitch
     ev = Evaluator(lay)
     p = ev.profile(plate_moduli(None, lay)).routes["main"]["stock"]
     mid = lay.sleepers[30].x
@@ -40,10 +43,10 @@ def _plain_bay(plate_length: float, pitch: float) -> PlainBay:
 
 
 def plain_stiffness_at(layout: Layout, x: np.ndarray) -> np.ndarray:
-    """Plain-track stiffness (N/m) for the points x (m) of `layout`: same sleepers, ballast and pitch,
-    the ordinary 50 kN/mm fastener, phase-matched to the nearest sleeper."""
-    plate_length = float(layout.calibration.get("standard_plate_length_m", 0.40))
-    bay = _plain_bay(plate_length, layout.pitch)
+    """Plain-track stiffness (N/m) for the points x (m) of `layout`: its own ordinary track (same rail, rail
+    pad, plate, sleepers, ballast and pitch as its approach: layout.plain.ordinary_track_of) with the ordinary
+    50 kN/mm fastener, phase-matched to the nearest sleeper."""
+    bay = _plain_bay(ordinary_track_of(layout))
     sx = np.array(sorted(s.x for s in layout.sleepers))
     x = np.asarray(x, float)
     nearest = sx[np.clip(np.searchsorted(sx, x), 1, len(sx) - 1) - 1]
@@ -58,10 +61,12 @@ def profile_metrics(profile: Profile, layout: Layout) -> dict:
     dev_all = []
     for route, sides in profile.routes.items():
         for side in SIDES:
-            sel = profile.inside(route, side)
+            sel = profile.inside(route, side) & np.isfinite(sides[side].stiffness)  # full fidelity: points only
             k = sides[side].stiffness[sel]
             out[route][side]["mean_kN_per_mm"] = float(k.mean() / 1e6)
-            dev = k / plain_stiffness_at(layout, sides[side].x[sel]) - 1.0
+            plain = plain_stiffness_at(layout, sides[side].x[sel])
+            dev = k / plain - 1.0
+            out[route][side]["plain_reference_kN_per_mm"] = float(plain.mean() / 1e6)
             out[route][side]["max_deviation_from_plain_pct"] = float(np.abs(dev).max() * 100)
             dev_all.append(dev)
     dev = np.concatenate(dev_all)

@@ -2,13 +2,14 @@
 constructor for engineers studying their own plain track (keyword arguments in SI units)."""
 from __future__ import annotations
 
-from dataclasses import replace
+from collections import Counter
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 from padopt.errors import InputError
 from padopt.layout.export import layout_to_toml
 from padopt.layout.load import load_layout
-from padopt.layout.model import Layout, Plate, Rail, RailSection, Route, RouteSegment, Sleeper
+from padopt.layout.model import BeamSection, Layout, Plate, Rail, RailSection, Route, RouteSegment, Sleeper
 
 # the published values of ordinary track (the home of each; padopt.layout.cn18 uses them too)
 PLAIN_FASTENER = 50e6  # N/m: ordinary-track fastener, reference section 2.3
@@ -44,14 +45,18 @@ def plain_track(n_sleepers: int = 100, pitch: float = 0.6, rail: "str | RailSect
                 rail_pad: float = RAIL_PAD, plate_pad_modulus: float | None = None,
                 plate_length: float | None = PLATE_LENGTH, sleeper_length: float = SLEEPER_LENGTH,
                 sleeper_bending_stiffness: float | None = None, ballast_modulus: float = BALLAST_MODULUS,
-                fixed_sleepers: bool = False, name: str = "plain") -> Layout:
+                fixed_sleepers: bool = False, name: str = "plain", sleeper_section: BeamSection | None = None,
+                plate_section: BeamSection | None = None) -> Layout:
     """A straight plain track of `n_sleepers` sleepers at `pitch` (m) with two rails.
 
     rail: section name ("CN60", "CN60AT") or a RailSection; rail_pad in N/m; plate_pad_modulus and
     ballast_modulus in N/m per m (default plate pad: the one giving the ordinary 50 kN/mm fastener with
     the rail pad); plate_length and sleeper_length in m; sleeper_bending_stiffness in N m2 (default: the
-    turnout's concrete sleeper); fixed_sleepers=True holds every sleeper still."""
-    rail_sections, sleeper_section, plate_section, standard_length = _standard_sections()
+    turnout's concrete sleeper); fixed_sleepers=True holds every sleeper still; sleeper_section and
+    plate_section: BeamSections (default: cn18's concrete sleeper and iron plate)."""
+    rail_sections, cn18_sleeper, cn18_plate, standard_length = _standard_sections()
+    sleeper_section = cn18_sleeper if sleeper_section is None else sleeper_section
+    plate_section = cn18_plate if plate_section is None else plate_section
     plate_length = standard_length if plate_length is None else plate_length
     if isinstance(rail, str):
         if rail not in rail_sections:
@@ -79,28 +84,77 @@ def plain_track(n_sleepers: int = 100, pitch: float = 0.6, rail: "str | RailSect
     y_rail = GAUGE / 2 + HEAD_HALF
     numbers = range(1, n_sleepers + 1)
     xs = [(n - 0.5) * pitch for n in numbers]
-    sleepers = tuple(Sleeper(n, x, -sleeper_length / 2, sleeper_length / 2, "concrete", ballast_modulus,
+    sleepers = tuple(Sleeper(n, x, -sleeper_length / 2, sleeper_length / 2, sleeper_section.name, ballast_modulus,
                              fixed=fixed_sleepers) for n, x in zip(numbers, xs))
     x_end = n_sleepers * pitch
     rails = tuple(Rail(name=nm, role="plain", section=section.name, x_start=0.0, x_end=x_end, y_start=y, y_end=y,
                        seat_sleepers=tuple(numbers), seat_y=(y,) * n_sleepers, seat_fastened=(True,) * n_sleepers)
                   for nm, y in (("left", y_rail), ("right", -y_rail)))
     half = plate_length / 2
-    plates = tuple(Plate(n, y - half, y + half, (nm,), (rail_pad,), plate_pad_modulus, "iron")
+    plates = tuple(Plate(n, y - half, y + half, (nm,), (rail_pad,), plate_pad_modulus, plate_section.name)
                    for n in numbers for nm, y in (("left", y_rail), ("right", -y_rail)))
     margin = 10 * pitch  # the summary covers the part at least 10 sleepers from either end
     route = Route("main", (RouteSegment("left", 0.0, x_end),), (RouteSegment("right", 0.0, x_end),))
     return Layout(
         name=name, description=f"plain ballasted track, {n_sleepers} sleepers at {pitch} m",
         turnout_front=margin, turnout_rear=x_end - margin, pitch=pitch,
-        rail_sections={section.name: section}, sleeper_sections={"concrete": sleeper_section},
-        plate_sections={"iron": plate_section}, sleepers=sleepers, rails=rails, plates=plates,
+        rail_sections={section.name: section}, sleeper_sections={sleeper_section.name: sleeper_section},
+        plate_sections={plate_section.name: plate_section}, sleepers=sleepers, rails=rails, plates=plates,
         spacer_blocks=(), routes={"main": route}, panels={},
         calibration={"standard_plate_length_m": plate_length},
         assumptions={"A4_plates": f"standard single plate {plate_length:.3f} m long, as in cn18 (calibrated)",
                      "A14_fastener": "plate pad chosen so that with the 200 kN/mm rail pad the fastener is the "
                                      "ordinary 50 kN/mm (reference section 2.3)"},
     )
+
+
+@dataclass(frozen=True)
+class OrdinaryTrack:
+    """The ordinary (plain) track a layout is designed against: its own pitch (m), rail section, rail pad
+    (N/m), standard plate (length m, section), sleeper (section, length m) and ballast modulus (N/m per m),
+    with the ordinary 50 kN/mm fastener (reference section 2.3)."""
+
+    pitch: float
+    rail: RailSection
+    rail_pad: float
+    plate_length: float
+    plate_section: BeamSection
+    sleeper_section: BeamSection
+    sleeper_length: float
+    ballast_modulus: float
+
+    def track(self, n_sleepers: int = 60) -> Layout:
+        """This ordinary track as a straight plain-track layout of n_sleepers."""
+        return plain_track(n_sleepers=n_sleepers, pitch=self.pitch, rail=self.rail, rail_pad=self.rail_pad,
+                           plate_length=self.plate_length, sleeper_length=self.sleeper_length,
+                           ballast_modulus=self.ballast_modulus, sleeper_section=self.sleeper_section,
+                           plate_section=self.plate_section)
+
+
+def _most_common(values):
+    return Counter(values).most_common(1)[0][0]
+
+
+def ordinary_track_of(layout: Layout) -> OrdinaryTrack:
+    """The ordinary track of `layout`, read from the layout itself: the sleepers in front of the turnout
+    (all sleepers if none lie there) give the sleeper section, length and ballast modulus (the most common
+    of each); their fastened single-rail plates give the rail pad and plate section; the plate length is the
+    calibrated standard plate (`standard_plate_length_m`) or else the approach plates' length; the rail is the
+    section of the first route's stock rail where the route starts."""
+    front = [s for s in layout.sleepers if s.x < layout.turnout_front] or list(layout.sleepers)
+    numbers = {s.number for s in front}
+    single = [p for p in layout.plates if p.sleeper in numbers and len(p.rails) == 1] or \
+        [p for p in layout.plates if len(p.rails) == 1]
+    section, length, ballast = _most_common((s.section, s.y_max - s.y_min, s.ballast_modulus) for s in front)
+    plate_length = layout.calibration.get("standard_plate_length_m") or _most_common(
+        p.y_max - p.y_min for p in single)
+    route = next(iter(layout.routes.values()))
+    rail = next(r for r in layout.rails if r.name == route.stock[0].rail)
+    return OrdinaryTrack(pitch=layout.pitch, rail=layout.rail_sections[rail.section],
+                         rail_pad=_most_common(p.rail_pads[0] for p in single), plate_length=float(plate_length),
+                         plate_section=layout.plate_sections[_most_common(p.section for p in single)],
+                         sleeper_section=layout.sleeper_sections[section], sleeper_length=float(length),
+                         ballast_modulus=float(ballast))
 
 
 HEADER = """Plain ballasted track ("ordinary track", the design target), padopt layout file.
