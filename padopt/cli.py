@@ -29,6 +29,17 @@ def _writable(path: str) -> Path:
     return p
 
 
+def _design(name_or_file, args):
+    """The design named on the command line; with --any-layout, its layout record is cleared (the engineer
+    applies it to another layout on purpose)."""
+    from padopt.design.model import for_any_layout, load_design
+
+    if name_or_file is None:
+        return None
+    design = load_design(name_or_file)
+    return for_any_layout(design) if getattr(args, "any_layout", False) else design
+
+
 def _print_json(obj) -> None:
     print(json.dumps(obj, indent=2))
 
@@ -81,12 +92,12 @@ def cmd_stiffness(args) -> int:
     from padopt.io.figures import plot_profiles
     from padopt.io.profile_csv import write_profile_csv
 
-    prof = evaluate(args.layout, args.design, fidelity=args.fidelity)
+    prof = evaluate(args.layout, _design(args.design, args), fidelity=args.fidelity)
     if args.out:
         write_profile_csv(prof, _writable(args.out))
     if args.plot:
         lay = evaluator(args.layout).layout
-        plot_profiles({args.design or "layout pads": prof}, _writable(args.plot), lay.panel_ranges_m())
+        plot_profiles({str(args.design or "layout pads"): prof}, _writable(args.plot), lay.panel_ranges_m())
     metrics = profile_metrics(prof, evaluator(args.layout).layout)
     if args.json:
         _print_json(metrics)
@@ -163,14 +174,14 @@ def _metrics_table(metrics: dict[str, dict]) -> str:
 def cmd_compare(args) -> int:
     from padopt.design.evaluate import evaluator
     from padopt.design.metrics import design_metrics
-    from padopt.design.model import load_design, plate_moduli
+    from padopt.design.model import plate_moduli
     from padopt.io.figures import plot_profiles
 
     ev = evaluator(args.layout)
     metrics = {}
     profiles = {}
     for d in args.designs:
-        design = load_design(d)
+        design = _design(d, args)
         name = design.name if design.name not in metrics else f"{design.name} ({d})"
         metrics[name] = design_metrics(ev.layout, design, evaluator=ev)
         profiles[name] = ev.profile(plate_moduli(design, ev.layout))
@@ -187,8 +198,12 @@ def cmd_export(args) -> int:
     from padopt.io.pad_table import export_pad_table, plates_path
     from padopt.layout.load import load_layout
 
+    from padopt.design.model import check_made_for
+
     lay = load_layout(args.layout)
-    out = export_pad_table(args.design, lay, args.format, _writable(args.out))
+    design = _design(args.design, args)
+    check_made_for(design, lay)
+    out = export_pad_table(design, lay, args.format, _writable(args.out))
     print(f"wrote {out}" + (f" and {plates_path(out)}" if args.format == "csv" else ""))
     return 0
 
@@ -242,7 +257,8 @@ def cmd_confirm(args) -> int:
     from padopt.workflows.confirm import confirm
 
     out = _out_dir(args.out) if args.out else None
-    summary = confirm(args.designs, layout=args.layout, speed_kmh=args.speed, route=args.route, out_dir=out,
+    designs = [_design(d, args) for d in args.designs] if args.any_layout else args.designs
+    summary = confirm(designs, layout=args.layout, speed_kmh=args.speed, route=args.route, out_dir=out,
                       n_jobs=args.jobs, dt=args.dt, progress=not args.quiet)
     print(f"{'case':12s} {'panel':9s} {'acc max (m/s2)':>15s} {'force max (kN)':>15s} {'force min (kN)':>15s} "
           f"{'unloading':>10s} {'rail disp (mm)':>15s}")
@@ -285,6 +301,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--out", help="profile CSV: route,rail,x_m,stiffness_kN_per_mm")
     st.add_argument("--plot", help="figure laid out as the reference's Figure 4")
     st.add_argument("--json", action="store_true", help="print the summary as JSON")
+    st.add_argument("--any-layout", action="store_true",
+                    help="apply designs that record another layout anyway (their layout check is skipped)")
     st.set_defaults(func=cmd_stiffness)
 
     ca = sub.add_parser("calibrate", help="fit the layout's named assumptions to measured stiffness")
@@ -307,6 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--layout", default="cn18")
     cp.add_argument("--json", action="store_true")
     cp.add_argument("--plot")
+    cp.add_argument("--any-layout", action="store_true",
+                    help="apply designs that record another layout anyway (their layout check is skipped)")
     cp.set_defaults(func=cmd_compare)
 
     ex = sub.add_parser("export", help="pad table for manufacturing")
@@ -314,6 +334,8 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--format", choices=("csv", "xlsx", "json"), required=True)
     ex.add_argument("--out", required=True)
     ex.add_argument("--layout", default="cn18")
+    ex.add_argument("--any-layout", action="store_true",
+                    help="apply designs that record another layout anyway (their layout check is skipped)")
     ex.set_defaults(func=cmd_export)
 
     op = sub.add_parser("optimise", help="optimise graded pad classes")
@@ -343,6 +365,8 @@ def build_parser() -> argparse.ArgumentParser:
     cf.add_argument("--jobs", type=int, default=None, help="parallel cases (default: CPU count)")
     cf.add_argument("--dt", type=float, default=None, help="time step, s (default from the track data)")
     cf.add_argument("--quiet", action="store_true")
+    cf.add_argument("--any-layout", action="store_true",
+                    help="apply designs that record another layout anyway (their layout check is skipped)")
     cf.set_defaults(func=cmd_confirm)
     return p
 

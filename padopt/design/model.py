@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
@@ -17,6 +17,7 @@ import numpy as np
 import tomli_w
 
 from padopt.errors import InputError
+from padopt.layout.export import layout_digest
 from padopt.layout.model import ROLES, Layout
 from padopt.layout.ranges import DESIGN
 from padopt.layout.ranges import check as check_range
@@ -24,7 +25,8 @@ from padopt.layout.ranges import check as check_range
 MANUFACTURABLE = (20e6, 200e6)  # N/m per m: the default manufacturable range of plate pads
 BUILT_IN = ("original", "table2")
 HEAD_KEYS = ("name", "description", "default_pad_modulus_kN_per_mm_per_m", "default_plate_pad_kN_per_mm",
-             "manufacturable_min_kN_per_mm_per_m", "manufacturable_max_kN_per_mm_per_m", "notes")
+             "manufacturable_min_kN_per_mm_per_m", "manufacturable_max_kN_per_mm_per_m", "notes", "layout",
+             "layout_digest")
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,8 @@ class Design:
     manufacturable: tuple[float, float] = MANUFACTURABLE
     notes: dict[str, str] = field(default_factory=dict)
     source: str = ""
+    layout: str = ""  # the name of the layout the design was made for ("" : any layout)
+    layout_digest: str = ""  # its content hash (padopt.layout.export.layout_digest; "": not recorded)
 
     def pad_class(self, class_id: str) -> PadClass:
         for c in self.classes:
@@ -128,6 +132,15 @@ class _Head:
     default_pad_modulus: float | None  # N/m per m
     default_plate_pad: float | None  # N/m
     notes: dict[str, str]
+    layout: str
+    layout_digest: str
+
+
+def _text(head: dict, key: str, src: str) -> str:
+    value = head.get(key, "")
+    if not isinstance(value, str):
+        raise InputError(f"must be a string, got {value!r}", source=src, entry=f"design.{key}")
+    return value
 
 
 def _head(data: dict, src: str) -> _Head:
@@ -152,7 +165,8 @@ def _head(data: dict, src: str) -> _Head:
         _in_manufacturable(modulus, lo, hi, src, "design.default_pad_modulus_kN_per_mm_per_m")
     notes = head.get("notes", {})
     return _Head(name, str(head.get("description", "")), (lo, hi), modulus, plate,
-                 dict(notes) if isinstance(notes, dict) else {})
+                 dict(notes) if isinstance(notes, dict) else {}, _text(head, "layout", src),
+                 _text(head, "layout_digest", src))
 
 
 def _classes(data: dict, manufacturable: tuple[float, float], src: str) -> tuple[PadClass, ...]:
@@ -218,7 +232,8 @@ def parse_design(data: dict, source: str = "") -> Design:
     assignments = _assignments(data, {c.id for c in classes}, src)
     return Design(name=head.name, classes=classes, assignments=assignments,
                   default_pad_modulus=head.default_pad_modulus, default_plate_pad=head.default_plate_pad,
-                  description=head.description, manufacturable=head.manufacturable, notes=head.notes, source=source)
+                  description=head.description, manufacturable=head.manufacturable, notes=head.notes, source=source,
+                  layout=head.layout, layout_digest=head.layout_digest)
 
 
 # ---- writing ----------------------------------------------------------------------------------------
@@ -232,6 +247,10 @@ def design_to_dict(design: Design) -> dict:
         head["default_plate_pad_kN_per_mm"] = design.default_plate_pad / 1e6
     if design.notes:
         head["notes"] = dict(design.notes)
+    if design.layout:
+        head["layout"] = design.layout
+    if design.layout_digest:
+        head["layout_digest"] = design.layout_digest
     classes = []
     for c in design.classes:
         entry = {"id": c.id, "pad_modulus_kN_per_mm_per_m": c.pad_modulus / 1e6}
@@ -293,12 +312,35 @@ def plate_classes(design: Design, layout: Layout) -> list[str | None]:
     return [design.assignments[o].class_id if o is not None else None for o in owner]
 
 
+def for_layout(design: Design, layout: Layout) -> Design:
+    """`design` recorded as made for `layout` (its name and content hash)."""
+    return replace(design, layout=layout.name, layout_digest=layout_digest(layout))
+
+
+def for_any_layout(design: Design) -> Design:
+    """`design` with its layout record cleared: an engineer's explicit choice to apply it elsewhere."""
+    return replace(design, layout="", layout_digest="")
+
+
+def check_made_for(design: Design, layout: Layout) -> None:
+    """InputError (naming the design file and design.layout_digest) if `design` records a layout whose
+    content differs from `layout`'s; designs that record none apply to any layout."""
+    if not design.layout_digest:
+        return
+    digest = layout_digest(layout)
+    if digest != design.layout_digest:
+        raise InputError(f"made for layout '{design.layout}' (digest {design.layout_digest}), not for layout "
+                         f"'{layout.name}' (digest {digest}); optimise for this layout, or pass --any-layout "
+                         "to apply it anyway", source=design.source or design.name, entry="design.layout_digest")
+
+
 def plate_moduli(design: "None | str | Path | Design", layout: Layout) -> np.ndarray:
     """Pad modulus (N/m per m) of every plate of `layout` under `design` (None: the layout's own)."""
     base = np.array([p.pad_modulus for p in layout.plates])
     if design is None:
         return base
     design = load_design(design)
+    check_made_for(design, layout)
     classes = plate_classes(design, layout)
     out = base.copy()
     for j in design_plates(layout):

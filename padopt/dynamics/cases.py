@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from padopt.design.model import load_design, plate_moduli
+from padopt.design.model import Design, load_design, plate_moduli
 from padopt.dynamics.track import (
     TrackDynamicsParameters,
     TrackModel,
@@ -86,8 +86,8 @@ def design_case(design, layout: Layout) -> Case:
     if design is None:
         return Case("original", plate_moduli(None, layout))
     loaded = load_design(design)
-    is_file = isinstance(design, (str, Path)) and bool(Path(str(design)).suffix)
-    return Case(loaded.name if is_file else str(design), plate_moduli(loaded, layout))
+    named_by_itself = isinstance(design, Design) or (isinstance(design, (str, Path)) and bool(Path(str(design)).suffix))
+    return Case(loaded.name if named_by_itself else str(design), plate_moduli(loaded, layout))
 
 
 def case_track(case: Case, layout: str | Path | Layout = "cn18", route: str = "main",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from padopt.design.model import Design, plate_moduli, save_design
+from padopt.design.model import Design, for_layout, plate_moduli, save_design
 from padopt.errors import InputError
 from padopt.fe.evaluator import Evaluator
 from padopt.io.figures import plot_profiles
@@ -18,6 +18,8 @@ RELAXED_DIR = "relaxed"
 def write_design_outputs(out: Path, evaluator: Evaluator, design: Design, summary: dict) -> None:
     """design.json, summary.json, pad_table.csv and profiles.png of one design in folder `out`."""
     lay = evaluator.layout
+    design = for_layout(design, lay)  # the design and its report record the layout they were made for
+    summary = {**summary, "layout": {"name": design.layout, "digest": design.layout_digest}}
     out.mkdir(parents=True, exist_ok=True)
     save_design(design, out / "design.json")
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")

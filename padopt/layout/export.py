@@ -9,6 +9,8 @@ a path naming a key (``layout.turnout_rear_m``, ``rail_sections.*.area_cm2``) af
 """
 from __future__ import annotations
 
+import hashlib
+
 from pathlib import Path
 
 from padopt.layout.load import load_layout, resolve
@@ -232,3 +234,9 @@ def export_layout(layout: "str | Path | Layout", out: "str | Path") -> Path:
     load_layout(path)  # refuse to export a broken file
     out.write_text(path.read_text())
     return out
+
+
+def layout_digest(layout: Layout) -> str:
+    """A content hash of `layout` (16 hex digits of the SHA-256 of its TOML text): two layouts with the same
+    digest give the same stiffness; any edited number changes it."""
+    return hashlib.sha256(layout_to_toml(layout).encode()).hexdigest()[:16]
