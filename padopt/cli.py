@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
+from padopt._version import __version__
 from padopt.errors import InputError
 
 
@@ -38,6 +40,22 @@ def _design(name_or_file, args):
         return None
     design = load_design(name_or_file)
     return for_any_layout(design) if getattr(args, "any_layout", False) else design
+
+
+def _ranged(kind, lo: float, hi: float, *, lo_open: bool = False, unit: str = ""):
+    """An argparse type: a finite number of `kind` within [lo, hi] ((lo, hi] with lo_open), checked before
+    any work starts; argparse prints the option's name and exits 2."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        below = value <= lo if lo_open else value < lo
+        if not math.isfinite(value) or below or value > hi:
+            span = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
+            raise argparse.ArgumentTypeError(f"must lie in {span}{' ' + unit if unit else ''}, got {text}")
+        return value
+    return parse
 
 
 def _print_json(obj) -> None:
@@ -119,7 +137,7 @@ def cmd_calibrate(args) -> int:
     from padopt.calibrate.parameters import PARAMETERS
     from padopt.calibrate.targets import read_targets
     from padopt.layout.export import write_layout
-    from padopt.layout.load import BUILT_IN, load_layout, resolve
+    from padopt.layout.load import load_layout, resolve
 
     names = tuple(args.parameters or PARAMETERS)
     unknown = [n for n in names if n not in PARAMETERS]
@@ -130,7 +148,7 @@ def cmd_calibrate(args) -> int:
     targets = read_targets(args.target)
     result = calibrate(lay, targets, names=names)
     src = resolve(args.layout)
-    out = args.output or (f"{lay.name}_calibrated.toml" if str(args.layout) in BUILT_IN else str(src))
+    out = str(src) if args.in_place else (args.output or f"{Path(str(src)).stem}_calibrated.toml")
     names = ", ".join(f"{k} = {v:.4g}" for k, v in result.parameters.items())
     provenance = (f"calibrated by `padopt calibrate` against {Path(args.target).name}: {names}; "
                   f"rms {result.rms_before_pct:.2f} % -> {result.rms_after_pct:.2f} % over the fitted targets")
@@ -274,6 +292,7 @@ def cmd_confirm(args) -> int:
 # ---- parser -----------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="padopt", description="Pad stiffness design for high-speed turnouts.")
+    p.add_argument("--version", action="version", version=f"padopt {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
     lay = sub.add_parser("layout", help="turnout layouts: export, check, show, plot")
@@ -311,7 +330,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="CSV: route,rail,x_m,stiffness_kN_per_mm[,weight,peak_within_m,note]")
     ca.add_argument("--parameters", nargs="+", metavar="NAME",
                     help="fit only these named assumptions (default: all of them)")
-    ca.add_argument("-o", "--output", help="calibrated layout file (default: the layout file itself)")
+    ca.add_argument("-o", "--output", help="calibrated layout file (default: <layout>_calibrated.toml here)")
+    ca.add_argument("--in-place", action="store_true", help="overwrite the layout file itself with the fit")
     ca.set_defaults(func=cmd_calibrate)
 
     rp = sub.add_parser("reproduce", help="reproduce the reference's results")
@@ -341,11 +361,11 @@ def build_parser() -> argparse.ArgumentParser:
     op = sub.add_parser("optimise", help="optimise graded pad classes")
     op.add_argument("layout")
     op.add_argument("--method", choices=("scipy", "casadi", "convex"), required=True)
-    op.add_argument("--max-classes", type=int, default=6)
-    op.add_argument("--band", type=float, default=0.10, help="allowed |K/K_plain - 1| (default 0.10)")
-    op.add_argument("--ratio-max", type=float, default=1.25, help="max/min per rail and inner/stock (default 1.25)")
-    op.add_argument("--grid", type=float, default=2.0, help="class value step, (kN/mm)/m (default 2)")
-    op.add_argument("--min-run", type=int, default=3, help="shortest sleeper range of a class (default 3)")
+    op.add_argument("--max-classes", type=_ranged(int, 1, 200), default=6, help="at most this many pad classes (default 6)")
+    op.add_argument("--band", type=_ranged(float, 0.0, 1.0, lo_open=True), default=0.10, help="allowed |K/K_plain - 1| (default 0.10)")
+    op.add_argument("--ratio-max", type=_ranged(float, 1.0, 10.0, lo_open=True), default=1.25, help="max/min per rail and inner/stock (default 1.25)")
+    op.add_argument("--grid", type=_ranged(float, 0.0, 50.0, lo_open=True, unit="(kN/mm)/m"), default=2.0, help="class value step, (kN/mm)/m (default 2)")
+    op.add_argument("--min-run", type=_ranged(int, 1, 50), default=3, help="shortest sleeper range of a class (default 3)")
     op.add_argument("--objective", choices=("maxdev", "rms", "ratio"), default="maxdev")
     op.add_argument("--out", required=True)
     op.add_argument("--global", dest="global_search", action="store_true",
@@ -359,11 +379,11 @@ def build_parser() -> argparse.ArgumentParser:
     cf = sub.add_parser("confirm", help="vehicle-turnout dynamics of designs (and the uniform case)")
     cf.add_argument("designs", nargs="+", help="built-in names or files")
     cf.add_argument("--layout", default="cn18")
-    cf.add_argument("--speed", type=float, default=250.0, help="km/h (default 250)")
+    cf.add_argument("--speed", type=_ranged(float, 0.0, 400.0, lo_open=True, unit="km/h"), default=250.0, help="km/h (default 250)")
     cf.add_argument("--route", default="main")
     cf.add_argument("--out", default=None)
-    cf.add_argument("--jobs", type=int, default=None, help="parallel cases (default: CPU count)")
-    cf.add_argument("--dt", type=float, default=None, help="time step, s (default from the track data)")
+    cf.add_argument("--jobs", type=_ranged(int, 1, 256), default=None, help="parallel cases (default: CPU count)")
+    cf.add_argument("--dt", type=_ranged(float, 0.0, 1e-3, lo_open=True, unit="s"), default=None, help="time step, s (default from the track data)")
     cf.add_argument("--quiet", action="store_true")
     cf.add_argument("--any-layout", action="store_true",
                     help="apply designs that record another layout anyway (their layout check is skipped)")
