@@ -403,7 +403,11 @@ def main(argv=None) -> int:
         print(f"padopt: error: {exc.filename}: {exc.strerror}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("padopt: interrupted; results written so far are kept", file=sys.stderr)
+        kept = {"confirm": "finished cases are kept and a re-run resumes them",
+                "optimise": "nothing was written; an earlier run's folder is as it was",
+                "reproduce": "nothing was written; an earlier run's folder is as it was"}
+        print(f"padopt: interrupted; {kept.get(args.command, 'files already written are complete')}",
+              file=sys.stderr)
         return 130
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 from padopt.design.metrics import design_metrics
 from padopt.design.model import load_design, plate_moduli
 from padopt.fe.evaluator import Evaluator
+from padopt.io.atomic import atomic_folder
 from padopt.io.reproduce_outputs import write_reproduction
 from padopt.layout.load import load_layout
 from padopt.layout.model import Layout
@@ -15,13 +16,14 @@ DESIGNS = ("original", "table2")
 
 
 def reproduce_table2(layout: "str | Path | Layout" = "cn18", out: "str | Path" = "table2") -> dict:
-    """Writes out/summary.json (keys 'original' and 'table2'), out/stiffness.csv and the figures;
-    returns the summary."""
+    """Writes out/summary.json (keys 'original' and 'table2'), out/stiffness.csv and the figures, whole
+    (padopt.io.atomic); returns the summary."""
     ev = Evaluator(load_layout(layout))
     summary, profiles = {}, {}
     for name in DESIGNS:
         d = load_design(name)
         summary[name] = design_metrics(ev.layout, d, evaluator=ev)
         profiles[name] = ev.profile(plate_moduli(d, ev.layout))
-    write_reproduction(Path(out), ev.layout, summary, profiles)
+    with atomic_folder(Path(out)) as tmp:
+        write_reproduction(tmp, ev.layout, summary, profiles)
     return summary
