@@ -58,3 +58,12 @@ def test_calibrate_without_output_writes_a_new_file_and_keeps_its_input(tmp_path
     assert run.returncode == 0, run.stderr
     assert src.read_text() == before
     assert (tmp_path / "track_calibrated.toml").exists()
+
+
+def test_calibration_targets_are_found_by_built_in_name():
+    from padopt.calibrate.targets import read_targets, resolve_targets
+
+    path = resolve_targets("xu2016_figure4")
+    assert path.name == "xu2016_figure4.csv" and path.parent.name == "targets"
+    rows = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    assert len(read_targets("xu2016_figure4")) == len(rows) - 1  # every data row below the header

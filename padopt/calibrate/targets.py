@@ -5,10 +5,12 @@ from __future__ import annotations
 import csv
 import math
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 from padopt.errors import InputError
 
+BUILT_IN_TARGETS = Path(str(resources.files("padopt") / "data" / "targets"))
 COLUMNS = {"route", "rail", "x_m", "stiffness_kN_per_mm"}  # required; optional: weight, peak_within_m, note
 
 
@@ -41,12 +43,25 @@ def _target(row: dict, path: Path, line: int) -> Target:
     return Target(row["route"], row["rail"], x, k, w, row.get("note") or "", within)
 
 
+def builtin_targets() -> tuple[str, ...]:
+    """Names of the target files shipped in padopt/data/targets/ (e.g. xu2016_figure4)."""
+    return tuple(sorted(p.stem for p in BUILT_IN_TARGETS.glob("*.csv")))
+
+
+def resolve_targets(name_or_path: "str | Path") -> Path:
+    """A built-in target set by name (padopt/data/targets/NAME.csv), else the file itself."""
+    text = str(name_or_path)
+    builtin = BUILT_IN_TARGETS / f"{text}.csv"
+    return builtin if text in builtin_targets() else Path(text)
+
+
 def read_targets(path: "str | Path") -> list[Target]:
     """CSV with columns route,rail,x_m,stiffness_kN_per_mm (optional weight, peak_within_m, note); lines
-    starting with # are comments."""
-    path = Path(path)
+    starting with # are comments. A built-in name (builtin_targets()) reads the shipped file."""
+    path = resolve_targets(path)
     if not path.exists():
-        raise InputError("no such file", source=str(path))
+        raise InputError(f"no such file, and not a built-in target set ({', '.join(builtin_targets())})",
+                         source=str(path))
     with path.open(newline="") as f:
         rows = csv.DictReader(line for line in f if not line.lstrip().startswith("#"))
         if rows.fieldnames is None or not COLUMNS <= set(rows.fieldnames):
