@@ -88,7 +88,10 @@ def load_design(design: "str | Path | Design") -> Design:
     path = builtin_design_path(text) if text in BUILT_IN else Path(text)
     if not path.exists():
         raise InputError(f"no such design: not a built-in ({', '.join(BUILT_IN)}) and no such file", source=text)
-    raw = path.read_text()
+    try:
+        raw = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputError("not a UTF-8 text file (a design is TOML or JSON text)", source=str(path)) from None
     try:
         data = json.loads(raw) if path.suffix.lower() == ".json" else tomllib.loads(raw)
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:

@@ -26,7 +26,7 @@ from padopt.layout.model import (
 from padopt.layout.ranges import LAYOUT
 from padopt.layout.ranges import check as check_range
 from padopt.layout.units import UNITS, split_unit, to_si
-from padopt.layout.validate import validate_layout
+from padopt.layout.validate import sleeper_overlaps, validate_layout
 
 BUILT_IN = ("cn18", "plain")
 
@@ -54,11 +54,15 @@ def load_layout(layout: "str | Path | Layout") -> Layout:
         return layout
     path = resolve(layout)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise InputError("not a UTF-8 text file (a layout is TOML text)", source=str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"not valid TOML: {exc}", source=str(path)) from None
     result = parse_layout(data, source=str(path))
     validate_layout(result)
+    for problem in sleeper_overlaps(result):
+        raise InputError(problem.message, source=str(path), entry=problem.entry)
     return result
 
 

@@ -65,6 +65,30 @@ def _sleepers(layout: Layout, index: _Index) -> Iterator[Problem]:
         yield Problem("sleepers", "sleepers must be listed in order of x")
 
 
+def sleeper_overlaps(layout: Layout) -> Iterator[Problem]:
+    """Two sleepers whose centres lie closer along x than the wider one's width (m) and whose extents across
+    the track overlap would occupy the same ballast (side-by-side supports at one x, as the dynamics'
+    stiffness-neglected case builds, are fine). A check of layout files (the loader runs it): the dynamics'
+    stiffness-neglected case builds independent supports at one x on purpose."""
+    sleepers = layout.sleepers
+    widths = [layout.sleeper_sections[s.section].width if s.section in layout.sleeper_sections else 0.0
+              for s in sleepers]
+    reach = max(widths, default=0.0)
+    order = sorted(range(len(sleepers)), key=lambda i: sleepers[i].x)
+    for k, i in enumerate(order):
+        a = sleepers[i]
+        for j in order[k + 1:]:
+            b = sleepers[j]
+            if b.x - a.x >= reach:
+                break
+            width = max(widths[i], widths[j])
+            if b.x - a.x < width and min(a.y_max, b.y_max) > max(a.y_min, b.y_min):
+                yield Problem(f"sleepers[{j}].x_m", f"sleeper {b.number} at x = {b.x:.4f} m overlaps sleeper "
+                              f"{a.number} at x = {a.x:.4f} m: centres {b.x - a.x:.4f} m apart, less than the "
+                              f"sleeper width {width:.3f} m")
+
+
+
 def _rail_names(layout: Layout, index: _Index) -> Iterator[Problem]:
     for i, r in enumerate(layout.rails):
         if index.rails[r.name] != i:
