@@ -5,20 +5,10 @@ alternating processes (this machine is noisy: compare medians and ratios of the 
                        PYTHONPATH=NEW_TREE python benchmarks/bench_gradient.py new; done
 """
 import sys
-import time
 
-import numpy as np
+from bench_evaluator import median_ms  # the same timer as the evaluator benchmark (this folder)
 
 import padopt
-
-
-def median_ms(f, n: int) -> float:
-    ts = []
-    for _ in range(n):
-        t = time.perf_counter()
-        f()
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts) * 1e3)
 
 
 if __name__ == "__main__":
