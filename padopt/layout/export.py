@@ -10,7 +10,6 @@ a path naming a key (``layout.turnout_rear_m``, ``rail_sections.*.area_cm2``) af
 from __future__ import annotations
 
 import hashlib
-
 from pathlib import Path
 
 from padopt.layout.load import load_layout, resolve

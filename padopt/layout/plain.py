@@ -10,6 +10,7 @@ from padopt.errors import InputError
 from padopt.layout.export import layout_to_toml
 from padopt.layout.load import load_layout
 from padopt.layout.model import BeamSection, Layout, Plate, Rail, RailSection, Route, RouteSegment, Sleeper
+from padopt.layout.ranges import LAYOUT, check_si
 
 # the published values of ordinary track (the home of each; padopt.layout.cn18 uses them too)
 PLAIN_FASTENER = 50e6  # N/m: ordinary-track fastener, reference section 2.3
@@ -65,17 +66,18 @@ def plain_track(n_sleepers: int = 100, pitch: float = 0.6, rail: "str | RailSect
         section = rail_sections[rail]
     else:
         section = rail
-    for key, value in (("n_sleepers", n_sleepers), ("pitch", pitch), ("rail_pad", rail_pad),
-                       ("plate_length", plate_length), ("sleeper_length", sleeper_length),
-                       ("ballast_modulus", ballast_modulus)):
+    for key, value in (("n_sleepers", n_sleepers), ("sleeper_length", sleeper_length)):
         if not value > 0:
             raise InputError(f"must be > 0, got {value}", source="plain_track", entry=key)
+    for key, row, value in (("pitch", "layout.pitch", pitch), ("rail_pad", "plates[].rail_pads", rail_pad),
+                            ("plate_length", "calibration.standard_plate_length", plate_length),
+                            ("ballast_modulus", "sleepers[].ballast_modulus", ballast_modulus)):
+        check_si(LAYOUT, row, value, source="plain_track", entry=key)
     if n_sleepers < 3:
         raise InputError("needs at least 3 sleepers", source="plain_track", entry="n_sleepers")
     if plate_pad_modulus is None:
         plate_pad_modulus = plate_pad_for_fastener(PLAIN_FASTENER, rail_pad, plate_length)
-    if not plate_pad_modulus > 0:
-        raise InputError(f"must be > 0, got {plate_pad_modulus}", source="plain_track", entry="plate_pad_modulus")
+    check_si(LAYOUT, "plates[].pad_modulus", plate_pad_modulus, source="plain_track", entry="plate_pad_modulus")
     if sleeper_bending_stiffness is not None:
         if not sleeper_bending_stiffness > 0:
             raise InputError("must be > 0", source="plain_track", entry="sleeper_bending_stiffness")

@@ -163,3 +163,17 @@ def check(table: dict[str, Range], name: str, value_si: float, *, given, source:
     if not r.contains(value_si):
         raise InputError(f"must be {r.describe()} ({r.why}), got {given!r}", source=source, entry=entry)
     return value_si
+
+
+def check_si(table: dict[str, Range], name: str, value: float, *, source: str, entry: str) -> float:
+    """`value` (SI) if it lies in the range of table entry `name`, else InputError naming `entry` with the range
+    in SI and in the file unit, so that a value given in the file unit by mistake (107 for a ballast of
+    107 (kN/mm)/m) is told which unit the Python API expects."""
+    r = table[name]
+    if not r.contains(value):
+        lo, hi = r.lower * r.factor, r.upper * r.factor
+        unit = UNIT_TEXT.get(r.unit, r.unit)
+        hint = f"; a value in {unit} is to be multiplied by {r.factor:g}" if r.factor != 1 else ""
+        raise InputError(f"must lie in {lo:g}-{hi:g} in SI units ({r.why}; i.e. {r.describe()}), got {value!r}: "
+                         f"padopt's Python API takes SI (N, m){hint}", source=source, entry=entry)
+    return value
