@@ -274,10 +274,12 @@ def cmd_optimise(args) -> int:
 def cmd_confirm(args) -> int:
     from padopt.workflows.confirm import confirm
 
-    out = _out_dir(args.out) if args.out else None
+    out = Path(args.out) if args.out else None  # created by confirm once its inputs are checked
     designs = [_design(d, args) for d in args.designs] if args.any_layout else args.designs
     summary = confirm(designs, layout=args.layout, speed_kmh=args.speed, route=args.route, out_dir=out,
                       n_jobs=args.jobs, dt=args.dt, progress=not args.quiet)
+    if summary["reused"]:
+        print(f"reused from an earlier run: {', '.join(summary['reused'])} (same inputs and padopt version)")
     print(f"{'case':12s} {'panel':9s} {'acc max (m/s2)':>15s} {'force max (kN)':>15s} {'force min (kN)':>15s} "
           f"{'unloading':>10s} {'rail disp (mm)':>15s}")
     for case, entry in summary["cases"].items():

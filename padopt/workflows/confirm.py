@@ -169,11 +169,11 @@ def confirm(designs=("original", "table2"), layout="cn18", speed_kmh: float = 25
     Panels are attributed by the x of the leading wheelset; the wheel is the right (switch-rail side) wheel
     of the leading wheelset. Cases whose results exist in out_dir with the same set-up are skipped (resume);
     finished cases are written as they come. n_jobs: parallel processes (default: one per case, at most the
-    CPU count); each worker runs BLAS single-threaded."""
+    CPU count); each worker runs BLAS single-threaded. "reused" lists the cases this run took from an earlier
+    run's summary instead of computing them."""
     base = load_layout(layout)
     layout_label = base.name if not isinstance(layout, (str, Path)) else str(layout)
     out = Path(out_dir) if out_dir is not None else Path(f"dynamics_{base.name}_{route}_{speed_kmh:g}kmh")
-    out.mkdir(parents=True, exist_ok=True)
     track_params = load_track_dynamics(params)
     settings = RunSettings(base, track_params, load_vehicle(vehicle),
                            load_rail_geometry(geometry or DEFAULT_RAIL_GEOMETRY), route, speed_kmh, dt,
@@ -181,6 +181,7 @@ def confirm(designs=("original", "table2"), layout="cn18", speed_kmh: float = 25
     meta = _meta(layout_label, settings, vehicle, geometry)
     inputs = _inputs_digest(base, vehicle, geometry, track_params.source)
     cases = _cases(designs, base)
+    out.mkdir(parents=True, exist_ok=True)  # only once every input has been read and checked
     keys = {c.name: _case_key(c, meta, inputs) for c in cases}
     summary_path = out / "summary.json"
     summary = {"meta": meta, "cases": _reusable(summary_path, keys)}
@@ -194,7 +195,7 @@ def confirm(designs=("original", "table2"), layout="cn18", speed_kmh: float = 25
                 entry["key"] = keys[name]
                 summary["cases"][name] = entry
                 write_json_atomic(summary_path, _ordered(summary, cases))
-    summary = _ordered(summary, cases)
+    summary = {**_ordered(summary, cases), "reused": [c.name for c in cases if c not in todo]}
     write_json_atomic(summary_path, summary)
     if figures:
         plot_cases(out, [c.name for c in cases], base)
