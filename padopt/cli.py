@@ -113,10 +113,10 @@ def cmd_stiffness(args) -> int:
     prof = evaluate(args.layout, _design(args.design, args), fidelity=args.fidelity)
     if args.out:
         write_profile_csv(prof, _writable(args.out))
+    lay = evaluator(args.layout).layout
     if args.plot:
-        lay = evaluator(args.layout).layout
         plot_profiles({str(args.design or "layout pads"): prof}, _writable(args.plot), lay.panel_ranges_m())
-    metrics = profile_metrics(prof, evaluator(args.layout).layout)
+    metrics = profile_metrics(prof, lay)
     if args.json:
         _print_json(metrics)
     else:
@@ -216,12 +216,8 @@ def cmd_export(args) -> int:
     from padopt.io.pad_table import export_pad_table, plates_path
     from padopt.layout.load import load_layout
 
-    from padopt.design.model import check_made_for
-
-    lay = load_layout(args.layout)
-    design = _design(args.design, args)
-    check_made_for(design, lay)
-    out = export_pad_table(design, lay, args.format, _writable(args.out))
+    lay = load_layout(args.layout)  # the pad table's plate_moduli checks the design's layout record
+    out = export_pad_table(_design(args.design, args), lay, args.format, _writable(args.out))
     print(f"wrote {out}" + (f" and {plates_path(out)}" if args.format == "csv" else ""))
     return 0
 

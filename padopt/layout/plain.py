@@ -140,7 +140,7 @@ def _most_common(values):
 def ordinary_track_of(layout: Layout) -> OrdinaryTrack:
     """The ordinary track of `layout`, read from the layout itself: the sleepers in front of the turnout
     (all sleepers if none lie there) give the sleeper section, length and ballast modulus (the most common
-    of each); their fastened single-rail plates give the rail pad and plate section; the plate length is the
+    of each); their single-rail plates give the rail pad and plate section (the most common); the plate length is the
     calibrated standard plate (`standard_plate_length_m`) or else the approach plates' length; the rail is the
     section of the first route's stock rail where the route starts."""
     front = [s for s in layout.sleepers if s.x < layout.turnout_front] or list(layout.sleepers)
@@ -148,8 +148,7 @@ def ordinary_track_of(layout: Layout) -> OrdinaryTrack:
     single = [p for p in layout.plates if p.sleeper in numbers and len(p.rails) == 1] or \
         [p for p in layout.plates if len(p.rails) == 1]
     section, length, ballast = _most_common((s.section, s.y_max - s.y_min, s.ballast_modulus) for s in front)
-    plate_length = layout.calibration.get("standard_plate_length_m") or _most_common(
-        p.y_max - p.y_min for p in single)
+    plate_length = layout.calibration.get("standard_plate_length_m") or _most_common(p.length for p in single)
     route = next(iter(layout.routes.values()))
     rail = next(r for r in layout.rails if r.name == route.stock[0].rail)
     return OrdinaryTrack(pitch=layout.pitch, rail=layout.rail_sections[rail.section],

@@ -67,9 +67,8 @@ def _sleepers(layout: Layout, index: _Index) -> Iterator[Problem]:
 
 def sleeper_overlaps(layout: Layout) -> Iterator[Problem]:
     """Two sleepers whose centres lie closer along x than the wider one's width (m) and whose extents across
-    the track overlap would occupy the same ballast (side-by-side supports at one x, as the dynamics'
-    stiffness-neglected case builds, are fine). A check of layout files (the loader runs it): the dynamics'
-    stiffness-neglected case builds independent supports at one x on purpose."""
+    the track overlap would occupy the same ballast. A check of layout files (the loader runs it), not of
+    validate_layout: the dynamics' stiffness-neglected case builds independent supports at one x on purpose."""
     sleepers = layout.sleepers
     widths = [layout.sleeper_sections[s.section].width if s.section in layout.sleeper_sections else 0.0
               for s in sleepers]
