@@ -53,6 +53,11 @@ def main():
     lines.append("| iterations (continuous / classes) | - | " + " | ".join(
         f"{s['iterations']['continuous']} / {s['iterations'].get('classes', 0)}" for s in rows.values()) + " |")
     lines.append("| evaluations | - | " + " | ".join(str(s["evaluations"]) for s in rows.values()) + " |")
+    lines.append("| continuous stage: wall / in the evaluator (s), ratio | - | " + " | ".join(
+        f"{c['wall_s']:.1f} / {c['evaluation_s']:.1f}, {c['wall_s'] / c['evaluation_s']:.1f}"
+        if "evaluation_s" in c else "-" for c in (s["continuous"] for s in rows.values())) + " |")
+    lines.append("| wall time (s) by stage | - | " + " | ".join(
+        ", ".join(f"{k} {v:.1f}" for k, v in s["wall_s_by_stage"].items()) for s in rows.values()) + " |")
     lines.append("| wall time (s): whole run | - | " + " | ".join(f"{s['wall_s']:.1f}" for s in rows.values()) + " |")
     lines.append("| wall time (s): continuous + discrete + re-check | - | " + " | ".join(
         f"{sum(v for k, v in s['wall_s_by_stage'].items() if k != 'tightest_feasible'):.1f}" for s in rows.values())

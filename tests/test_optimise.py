@@ -24,7 +24,17 @@ from padopt.design.model import design_plates
 from padopt.fe.evaluator import Evaluator
 from padopt.layout.export import layout_to_toml
 from padopt.optimise.classes import class_problem, default_moduli, discretise
-from padopt.optimise.methods import K_SCALE, METHODS, smooth_aggregates, step_rows, stiffness_callback
+from padopt.optimise.methods import (
+    K_SCALE,
+    METHODS,
+    epigraph_rows,
+    row_jacobian,
+    row_values,
+    smooth_aggregates,
+    solve_scipy,
+    step_rows,
+    stiffness_callback,
+)
 from padopt.optimise.problem import (
     FEASIBILITY_TOL,
     NEVER_BINDS,
@@ -137,6 +147,19 @@ def test_the_ipopt_stiffness_callback_jacobian_passes_the_taylor_test(stiff_prob
     assert np.allclose(J, problem.evaluate(x, gradient=True).dK / K_SCALE, rtol=0, atol=0)
 
 
+def test_ipopt_is_told_the_window_sparsity_of_the_stiffness_jacobian(cn18_evaluator):
+    """casadi takes a black box's Jacobian as dense unless told: the callback declares its pattern, so
+    the Jacobian IPOPT factors has the window's entries only (a third of points x plates on cn18)."""
+    from padopt.optimise.classes import continuous_problem
+    problem = continuous_problem(cn18_evaluator, Settings())
+    x = np.full(problem.n, 60.0)
+    pattern = sp.csc_matrix(problem.evaluate(x, gradient=True, sparse=True).dK != 0.0)
+    z = ca.MX.sym("x", problem.n)
+    callback = stiffness_callback(problem, pattern)  # held: casadi keeps no reference to a Python callback
+    jac = ca.jacobian(callback(z), z)
+    assert jac.sparsity().nnz() == pattern.nnz < 0.5 * problem.n * len(problem.points)
+
+
 @pytest.mark.parametrize("objective", OBJECTIVES)
 def test_the_convex_step_rows_are_the_first_order_model_of_their_constraints(stiff_problem, objective):
     """Each row G z <= h at x (epigraph and slack variables at 0) reads -h(x) + G_y y <= 0 with y = J dx /
@@ -204,26 +227,66 @@ def test_the_objective_is_the_worst_value_of_its_constraint_family(stiff_problem
     assert Problem(problem.evaluator, Settings(band=0.10, objective="rms")).objective_value(K) == np.sqrt(np.mean(dev**2))
 
 
+@pytest.mark.parametrize("objective", OBJECTIVES)
+def test_the_epigraph_rows_and_their_jacobian_pass_the_taylor_test(stiff_problem, objective):
+    problem = Problem(stiff_problem[0].evaluator, Settings(band=0.10, objective=objective))
+    rows = epigraph_rows(problem)
+    n, nr = problem.n, len(problem.rails)
+    x, dx = _x_and_direction(n, seed=4)
+    rng = np.random.default_rng(5)
+    z, d = np.concatenate([x, rng.uniform(17.0, 19.0, nr), [0.1]]), np.concatenate([dx, rng.uniform(-1, 1, nr + 1)])
+
+    def g(zz):
+        K = problem.evaluate(zz[:n]).K
+        return row_values(rows, problem.deviation(K), np.log(K), zz[n:n + nr], zz[-1])
+
+    e = problem.evaluate(x, gradient=True)
+    J = row_jacobian(rows, np.arange(len(rows)), e.dK / problem.K_plain[:, None], e.dK / e.K[:, None], nr)
+    assert_taylor(g, z, d, J @ d, h0=1.0)
+
+
+def test_the_worst_epigraph_row_of_each_family_is_the_problem_margin(stiff_problem):
+    problem = Problem(stiff_problem[0].evaluator, Settings(band=0.10, ratio_max=1.01))
+    rows = epigraph_rows(problem)
+    x = _x_and_direction(problem.n, seed=6)[0]
+    K = problem.evaluate(x).K
+    a = np.array([np.log(K[idx]).min() for idx in problem.rails.values()])  # each rail level at its minimum
+    t = problem.objective_value(K)
+    g = row_values(rows, problem.deviation(K), np.log(K), a, t)
+    m = problem.margins(K)
+    assert g[rows.family == 0].max() == pytest.approx(-m["band"]["margin"], abs=1e-12)
+    worst_log_ratio = np.log(m["variation"]["worst"]) - np.log(1.01)
+    assert g[rows.family == 1].max() == pytest.approx(worst_log_ratio, abs=1e-12)
+    assert g[rows.family == 2].max() == pytest.approx(np.log(m["inner_to_stock"]["worst"]) - np.log(1.01), abs=1e-12)
+    assert g[rows.family == 3].max() == pytest.approx(0.0, abs=1e-12)  # t is the objective's worst value
+
+
 # ---- the methods on a known optimum --------------------------------------------------------------------
-# What each method reaches (objective: max |dev|; the pad and the others relative to k_plain). SLSQP works
-# on KS aggregates (an upper bound within log(n)/rho of the max) and stops at its iteration limit; IPOPT
+# What each method reaches (objective: max |dev|; the pad and the others relative to k_plain). SLSQP on the
+# working set of epigraph rows stops at its tolerance (1e-6 on the scaled objective: the pads to about 1e-6);
+# on KS aggregates (an upper bound within log(n)/rho of the max) it stops well above the optimum; IPOPT
 # stops at its tolerance 1e-5; the convex method on a certified step.
 # what each method reaches at its own stopping tolerance: IPOPT may stop at its acceptable level
 # (ipopt.acceptable_tol 1e-4 held for 5 iterations), so within twice that of the exact value (2-4e-5 on the
 # plain track of the one-state calibration, 1e-4 on that of the ten-parameter one); the pad's largest
 # elasticity d ln K / d ln k is 0.20 and its neighbours share the correction, so that objective leaves the pads
 # within about 1e-3 (measured 1.2e-3 on the stiff pad)
-REACHED = {"scipy": (0.005, 0.07, 0.07), "casadi": (2e-4, 2e-3, 2e-3), "convex": (1e-6, 1e-6, 5e-6)}
+# (measured: working set 8.7e-8, pad 1.4e-6, others 1.5e-6; KS 1.8e-3, 2.2e-2, 2.4e-2)
+REACHED = {"scipy": (1e-6, 1e-5, 1e-5), "scipy_ks": (0.005, 0.07, 0.07), "casadi": (2e-4, 2e-3, 2e-3),
+           "convex": (1e-6, 1e-6, 5e-6)}
 
 
-@pytest.mark.parametrize("method", ["scipy", "casadi", "convex"])
+@pytest.mark.parametrize("method", ["scipy", "scipy_ks", "casadi", "convex"])
 def test_every_method_softens_exactly_the_over_stiff_pad_back_to_plain(stiff_problem, method):
     problem, lay, j = stiff_problem
     plates = design_plates(lay)
     col = int(np.nonzero(plates == j)[0][0])
     k_plain = lay.plates[0].pad_modulus / SCALE
     x0 = np.array([lay.plates[p].pad_modulus / SCALE for p in plates])
-    res = METHODS[method](problem, x0)
+    if method == "scipy_ks":
+        res = solve_scipy(problem, x0, aggregation="ks")
+    else:
+        res = METHODS[method](problem, x0)
     objective, pad, others = REACHED[method]
     assert problem.objective_value(problem.evaluate(res.x).K) < objective
     assert res.x[col] == pytest.approx(k_plain, rel=pad)  # softened from 3 k_plain

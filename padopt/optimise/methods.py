@@ -20,7 +20,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import differential_evolution, minimize
 
-from padopt.optimise.problem import FAMILIES, Problem, Regularisation, violation
+from padopt.errors import InputError
+from padopt.optimise.problem import FAMILIES, FEASIBILITY_TOL, NEVER_BINDS, Problem, Regularisation, violation
 
 K_SCALE = 1e8  # N/m: stiffness values are O(1) after division
 X_SCALE = 100.0  # (kN/mm)/m: pad moduli are O(1) after division (IPOPT's quasi-Newton model)
@@ -165,14 +166,16 @@ class _SlsqpFunctions:
 
 class _StallStop:
     """SLSQP callback: records the objective, reports it, and stops SLSQP when neither the point nor the
-    objective changed for STALL_ITERATIONS iterations (e.g. an incompatible linearisation)."""
+    objective changed for STALL_ITERATIONS iterations (e.g. an incompatible linearisation). to_x: SLSQP's
+    point to the Problem's x (the identity, or the x part of an epigraph point)."""
 
-    def __init__(self, problem: Problem, history: list, progress, label: str):
+    def __init__(self, problem: Problem, history: list, progress, label: str, to_x=None):
         self.problem, self.history, self.progress, self.label = problem, history, progress, label
+        self.to_x = to_x or (lambda z: z)
         self.last_point = None
 
     def __call__(self, z):
-        self.history.append(self.problem.objective_value(self.problem.evaluate(z).K))
+        self.history.append(self.problem.objective_value(self.problem.evaluate(self.to_x(z)).K))
         if self.progress:
             self.progress(f"{self.label}: objective {self.history[-1]:.4f}")
         last = self.history[-STALL_ITERATIONS:]
@@ -182,8 +185,225 @@ class _StallStop:
         self.last_point = np.array(z, copy=True)
 
 
-def solve_scipy(problem: Problem, x0, max_iterations: int = 60, rho=(60.0, 300.0), ftol: float = 1e-9,
-                progress=None) -> MethodResult:
+@dataclass(frozen=True)
+class EpigraphRows:
+    """Every constraint and epigraph row of a Problem as g(x, a, t) <= 0, in one table (the rows IPOPT
+    keeps, written as numbers for SLSQP's working set). Row r reads
+
+        g_r = sign_r F_r(x)[point_r] - [pair_r] log K(x)[second_r] + a_coef_r a[rail_r] + t_coef_r t + const_r
+
+    with F the deviation K/K_plain - 1 (`uses_log` False) or log K (True); a: one level per rail (the log of
+    its minimum stiffness), t: the objective's worst value (max |dev|, or the log of the largest ratio)."""
+
+    point: np.ndarray  # int, into the Problem's points
+    uses_log: np.ndarray  # bool
+    sign: np.ndarray  # +1 / -1
+    second: np.ndarray  # int, the stock point of an inner/stock row, -1 otherwise
+    rail: np.ndarray  # int, the rail level a row uses, -1 none
+    a_coef: np.ndarray
+    t_coef: np.ndarray
+    const: np.ndarray
+    family: np.ndarray  # int: index into FAMILIES, or len(FAMILIES) for the objective's epigraph rows
+
+    def __len__(self) -> int:
+        return len(self.point)
+
+
+def epigraph_rows(problem: Problem) -> EpigraphRows:
+    """The Problem's rows (its FAMILIES at their limits, then the objective's epigraph rows)."""
+    parts = []
+    m = len(problem.points)
+    pts = np.arange(m)
+    band = problem.settings.band_limit
+    log_r = float(np.log(problem.settings.ratio_max))
+
+    def add(point, uses_log, sign, const, family, second=None, rail=None, a_coef=0.0, t_coef=0.0):
+        k = len(point)
+        parts.append((np.asarray(point, int), np.full(k, uses_log), np.full(k, float(sign)),
+                      np.full(k, -1) if second is None else np.asarray(second, int),
+                      np.full(k, -1) if rail is None else np.full(k, rail), np.full(k, float(a_coef)),
+                      np.full(k, float(t_coef)), np.full(k, float(const)), np.full(k, family)))
+
+    add(pts, False, 1.0, -band, 0)  # dev <= band
+    add(pts, False, -1.0, -band, 0)  # -dev <= band
+    for r, idx in enumerate(problem.rails.values()):
+        add(idx, True, -1.0, 0.0, 1, rail=r, a_coef=1.0)  # a_r <= log K
+        add(idx, True, 1.0, -log_r, 1, rail=r, a_coef=-1.0)  # log K <= a_r + log r
+    if len(problem.pairs):
+        add(problem.pairs[:, 0], True, 1.0, -log_r, 2, second=problem.pairs[:, 1])
+    family = problem.objective.family
+    if family == "band":
+        add(pts, False, 1.0, 0.0, 3, t_coef=-1.0)
+        add(pts, False, -1.0, 0.0, 3, t_coef=-1.0)
+    elif family == "variation":
+        for r, idx in enumerate(problem.rails.values()):
+            add(idx, True, 1.0, 0.0, 3, rail=r, a_coef=-1.0, t_coef=-1.0)
+    return EpigraphRows(*(np.concatenate(col) for col in zip(*parts)))
+
+
+def row_values(rows: EpigraphRows, dev: np.ndarray, logK: np.ndarray, a: np.ndarray, t: float) -> np.ndarray:
+    """g of every row (<= 0: met) from the deviation and log K at the points, the rail levels a and t."""
+    f = np.where(rows.uses_log, logK[rows.point], dev[rows.point]) * rows.sign
+    f = f - np.where(rows.second >= 0, logK[np.maximum(rows.second, 0)], 0.0)
+    return f + rows.a_coef * np.where(rows.rail >= 0, a[np.maximum(rows.rail, 0)], 0.0) + rows.t_coef * t + rows.const
+
+
+def row_jacobian(rows: EpigraphRows, which: np.ndarray, ddev, dlog, n_rails: int) -> np.ndarray:
+    """dg/d(x, a, t) (len(which) x (n + n_rails + 1), dense) of the rows `which`; ddev, dlog: the points'
+    dev and log K derivatives over x (dense or CSR)."""
+    p = rows.point[which]
+    log_rows = rows.uses_log[which]
+
+    def take(D, idx):
+        return D[idx].toarray() if sp.issparse(D) else np.asarray(D[idx])
+
+    Jx = np.zeros((len(which), ddev.shape[1]))
+    if (~log_rows).any():
+        Jx[~log_rows] = take(ddev, p[~log_rows])
+    if log_rows.any():
+        Jx[log_rows] = take(dlog, p[log_rows])
+    Jx *= rows.sign[which][:, None]
+    paired = rows.second[which] >= 0
+    if paired.any():
+        Jx[paired] -= take(dlog, rows.second[which][paired])
+    Ja = np.zeros((len(which), n_rails))
+    has_a = rows.rail[which] >= 0
+    Ja[np.flatnonzero(has_a), rows.rail[which][has_a]] = rows.a_coef[which][has_a]
+    return np.hstack([Jx, Ja, rows.t_coef[which][:, None]])
+
+
+WORKING_MARGIN = 1e-3  # rows within this of binding (a deviation, or the log of a ratio: 0.1 %) form the working set
+WORKING_ROUNDS = 8  # SLSQP solves on a growing working set, at most
+WORKING_FTOL = 1e-6  # SLSQP's objective tolerance (absolute, on the scaled objective) on a working set
+# SLSQP stops on an absolute change of its objective; the regularisation (O2) is about 1/100 of the max
+# deviation, so without a scale SLSQP stopped with the pads that bind nothing up to 33 (kN/mm)/m from the
+# regularised optimum (and their segmentation missed the ratio by 5 %). Scaled by 100: within 6 (kN/mm)/m of
+# the convex method's optimum and the regularised objective within 3e-6 of it on cn18, in 66 iterations.
+OBJECTIVE_SCALE = 100.0
+
+
+class _WorkingSetFunctions:
+    """SLSQP's callbacks over z = [x / X_SCALE, a, t] for the rows of one working set (memoised per point)."""
+
+    def __init__(self, problem: Problem, rows: EpigraphRows, working: np.ndarray):
+        self.problem, self.rows, self.working = problem, rows, working
+        self.n_rails = len(problem.rails)
+        self.objective_scale = OBJECTIVE_SCALE
+        self._last = None
+
+    def split(self, z):
+        n = self.problem.n
+        return z[:n] * X_SCALE, z[n:n + self.n_rails], float(z[-1])
+
+    def at(self, z):
+        key = np.asarray(z, float).tobytes()
+        if self._last is None or self._last[0] != key:
+            p = self.problem
+            x, a, t = self.split(np.asarray(z, float))
+            e = p.evaluate(x, gradient=True, sparse=p.sparse_gradient)
+            dev, logK = p.deviation(e.K), np.log(e.K)
+            ddev, dlog = rows_divided(e.dK, p.K_plain), rows_divided(e.dK, e.K)
+            g = row_values(self.rows, dev, logK, a, t)[self.working]
+            J = row_jacobian(self.rows, self.working, ddev, dlog, self.n_rails)
+            J[:, :p.n] *= X_SCALE
+            f, fg = self._objective(x, t, dev, ddev)
+            self._last = (key, f, fg, g, J)
+        return self._last[1:]
+
+    def _objective(self, x, t, dev, ddev):
+        p = self.problem
+        rv, rg = p.regularisation_term(x)
+        grad = np.zeros(p.n + self.n_rails + 1)
+        if p.objective.family is None:  # rms
+            f = float(np.sqrt(np.mean(dev**2)))
+            grad[:p.n] = np.asarray(dev @ ddev).ravel() / (len(dev) * max(f, 1e-300))
+        else:
+            f = t
+            grad[-1] = 1.0
+        grad[:p.n] = (grad[:p.n] + rg) * X_SCALE
+        return f + rv, grad
+
+    def objective(self, z):
+        f, fg, _, _ = self.at(z)
+        return f * self.objective_scale, fg * self.objective_scale
+
+    def constraints(self, z):
+        return -self.at(z)[2]
+
+    def jacobian(self, z):
+        return -self.at(z)[3]
+
+
+def _epigraph_start(problem: Problem, x) -> tuple[np.ndarray, np.ndarray, float]:
+    """(dev, a, t) at x: each rail level at its minimum log K, t the objective's worst value."""
+    K = problem.evaluate(x).K
+    a = np.array([np.log(K[idx]).min() for idx in problem.rails.values()])
+    t = problem.objective_value(K)
+    return problem.deviation(K), a, float(np.log(t)) if problem.objective.family == "variation" else float(t)
+
+
+def _working(g: np.ndarray, rows: EpigraphRows, held: np.ndarray) -> np.ndarray:
+    """The working set: the rows held, every row within WORKING_MARGIN of binding, and each family's
+    binding row (so each level a_r and t stays bounded)."""
+    keep = held | (g >= -WORKING_MARGIN)
+    for fam in np.unique(rows.family):
+        on = np.flatnonzero(rows.family == fam)
+        keep[on[np.argmax(g[on])]] = True
+    for r in np.unique(rows.rail[rows.rail >= 0]):
+        for coef in (1.0, -1.0):
+            on = np.flatnonzero((rows.rail == r) & (rows.a_coef == coef))
+            keep[on[np.argmax(g[on])]] = True
+    return keep
+
+
+def solve_scipy(problem: Problem, x0, max_iterations: int = 100, ftol: float | None = None, progress=None,
+                aggregation: str = "working_set", rho=(60.0, 300.0)) -> MethodResult:
+    """SLSQP with exact gradients.
+
+    aggregation "working_set" (the default): the epigraph rows that IPOPT keeps (`epigraph_rows`), but only
+    those within WORKING_MARGIN of binding; after each solve every row is evaluated, the rows that came
+    near or past binding join the set and SLSQP starts again from its last point, until no row outside the
+    set is violated (at most WORKING_ROUNDS solves). "ks": one Kreisselmeier-Steinhauser aggregate per
+    constraint family with a continuation in rho (the method of before issue 14; conservative by up to
+    log(rows)/rho, and it stopped at its iteration limit on cn18)."""
+    if aggregation == "ks":
+        return _solve_scipy_ks(problem, x0, max_iterations, rho, 1e-9 if ftol is None else ftol, progress)
+    if aggregation != "working_set":
+        raise InputError(f"unknown aggregation '{aggregation}' (working_set or ks)", entry="aggregation")
+    t0 = time.perf_counter()
+    x = np.clip(np.asarray(x0, float), problem.lo, problem.hi)
+    rows = epigraph_rows(problem)
+    dev, a, t = _epigraph_start(problem, x)
+    K = problem.evaluate(x).K
+    g = row_values(rows, dev, np.log(K), a, t)
+    held = _working(g, rows, np.zeros(len(rows), bool))
+    lo = np.concatenate([problem.lo / X_SCALE, a - 5.0, [0.0]])
+    hi = np.concatenate([problem.hi / X_SCALE, a + 5.0, [NEVER_BINDS]])
+    z = np.concatenate([x / X_SCALE, a, [t]])
+    history: list[float] = []
+    iterations, message = 0, ""
+    for round_ in range(WORKING_ROUNDS):
+        working = np.flatnonzero(held)
+        fns = _WorkingSetFunctions(problem, rows, working)
+        res = minimize(fns.objective, z, jac=True, method="SLSQP", bounds=list(zip(lo, hi)),
+                       constraints=[{"type": "ineq", "fun": fns.constraints, "jac": fns.jacobian}],
+                       callback=_StallStop(problem, history, progress, f"scipy SLSQP, {len(working)} rows",
+                                           lambda zz: zz[:problem.n] * X_SCALE),
+                       options={"maxiter": max_iterations, "ftol": WORKING_FTOL if ftol is None else ftol})
+        z = np.clip(res.x, lo, hi)
+        iterations += int(res.nit)
+        message = f"{res.message} ({round_ + 1} working set(s), {len(working)} of {len(rows)} rows)"
+        x, a, t = fns.split(z)
+        K = problem.evaluate(x).K
+        g = row_values(rows, problem.deviation(K), np.log(K), a, t)
+        if not (g[~held] > FEASIBILITY_TOL).any():
+            break
+        held = _working(g, rows, held & (g >= -FEASIBILITY_TOL))  # the previous set's active rows stay
+    return MethodResult(np.clip(x, problem.lo, problem.hi), iterations, message, time.perf_counter() - t0,
+                        tuple(history))
+
+
+def _solve_scipy_ks(problem: Problem, x0, max_iterations: int, rho, ftol: float, progress) -> MethodResult:
     """SLSQP with exact gradients on KS aggregates, with a continuation in the aggregation parameter."""
     t0 = time.perf_counter()
     x = np.clip(np.asarray(x0, float), problem.lo, problem.hi)
@@ -229,6 +449,7 @@ class _StiffnessJacobian(ca.Callback):
     def __init__(self, name, problem: Problem, sparsity, rows, cols, opts=None):
         ca.Callback.__init__(self)
         self.problem, self.sparsity, self.rows, self.cols = problem, sparsity, rows, cols
+        self._last = None  # (x bytes, the Jacobian as a DM) of the last call
         self.construct(name, opts or {})
 
     def get_n_in(self):
@@ -245,8 +466,12 @@ class _StiffnessJacobian(ca.Callback):
 
     def eval(self, arg):
         p = self.problem
-        J = rows_divided(p.evaluate(np.array(arg[0]).ravel(), gradient=True, sparse=p.sparse_gradient).dK, K_SCALE)
-        return [ca.DM(self.sparsity, entries_at(J, self.rows, self.cols))]
+        x = np.array(arg[0]).ravel()
+        key = x.tobytes()
+        if self._last is None or self._last[0] != key:  # casadi asks up to three times per IPOPT iteration
+            J = rows_divided(p.evaluate(x, gradient=True, sparse=p.sparse_gradient).dK, K_SCALE)
+            self._last = (key, ca.DM(self.sparsity, entries_at(J, self.rows, self.cols)))
+        return [self._last[1]]
 
 
 class _Stiffness(ca.Callback):
@@ -276,6 +501,14 @@ class _Stiffness(ca.Callback):
 
     def has_jacobian(self):
         return True
+
+    # the Jacobian's sparsity declared: without it casadi takes a black box's Jacobian as dense, and IPOPT
+    # then factors a KKT system with every point x plate entry (575,360 instead of 175,000 on cn18)
+    def has_jac_sparsity(self, oind, iind):
+        return True
+
+    def get_jac_sparsity(self, oind, iind, symmetric):
+        return self.sparsity
 
     def get_jacobian(self, name, inames, onames, opts):
         self._jacobian = _StiffnessJacobian(name, self.problem, self.sparsity, self.rows, self.cols, opts)
@@ -416,7 +649,7 @@ def solve_casadi(problem: Problem, x0, max_iterations: int = 150, progress=None,
     opts = {"ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": max_iterations,
             "ipopt.print_level": 5 if os.environ.get("PADOPT_IPOPT_LOG") else 0, "print_time": False,
             "ipopt.tol": 1e-5, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
-            "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes"}
+            "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes", **({"ipopt.print_timing_statistics": "yes"} if os.environ.get("PADOPT_IPOPT_LOG") else {})}
     solver = ca.nlpsol("pads", "ipopt", {"x": nlp.z, "f": nlp.f, "g": nlp.g}, opts)
     z0, lbz, ubz = _casadi_start(problem, x_start, e0, use_k)
     sol = solver(x0=z0, lbx=lbz, ubx=ubz, lbg=nlp.lbg, ubg=nlp.ubg)

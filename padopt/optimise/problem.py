@@ -17,6 +17,7 @@ Everything is computed from one Evaluator (exact adjoint gradients, the evaluato
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -176,6 +177,7 @@ class Problem:
         self.rails = rail_points(self.route_pts, self.side_pts, lay.routes)  # into self.points order
         self.pairs = inner_stock_pairs(self.rails, self.x_pts, lay.routes)
         self.n_evaluations = 0
+        self.evaluation_s = 0.0  # wall time spent in the evaluator (s), for the stage-versus-evaluations ratio
         self._cache: dict = {}
 
     def with_settings(self, settings: Settings) -> Problem:
@@ -212,12 +214,14 @@ class Problem:
                 if (key, held) in self._cache:
                     return self._cache[(key, held)]
         self.n_evaluations += 1
+        t0 = time.perf_counter()
         k = np.asarray(x, float) * SCALE
         if gradient:
             K, dK_dk = self.evaluator.evaluate_with_gradient(k, self.points, sparse=sparse)
             e = Evaluation(np.array(x, float), K, dK_dk * SCALE)
         else:
             e = Evaluation(np.array(x, float), self.evaluator.evaluate(k, self.points), None)
+        self.evaluation_s += time.perf_counter() - t0
         if len(self._cache) > 8:
             self._cache.clear()
         self._cache[(key, kind)] = e

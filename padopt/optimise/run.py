@@ -135,9 +135,8 @@ def class_stage(evaluator: Evaluator, settings: Settings, x_continuous, method: 
     say(f"{method}: class values with the ranges fixed ({len(runs)} classes)")
     if global_search and method == "scipy":
         result = solve_global(problem, x0, progress=say)
-    else:  # few variables: SciPy needs no continuation in the aggregation parameter there
-        extra = {"rho": (300.0,)} if method == "scipy" else {}
-        result = METHODS[method](problem, x0, progress=say, **extra)
+    else:
+        result = METHODS[method](problem, x0, progress=say)
     # an infeasible class problem can stall a local solver away from its start: keep the better of the two
     x = result.x if problem.penalised(result.x) <= problem.penalised(x0) else x0
     say(f"{method}: values on the {settings.grid_step} (kN/mm)/m grid, local search over ranges and values")
@@ -241,6 +240,9 @@ def _searched_limits(evaluator, settings, x_continuous, method, say, max_tries) 
     d = design_classes(evaluator, replace(settings, band=None, ratio_max=ratio, objective="maxdev"),
                        x_continuous, method, say)
     band = rounded_limits(d.problem, d.values, replace(settings, ratio_max=ratio)).band
+    if settings.band is None and settings.objective == "maxdev" and _meets(d):
+        # the design just found is the design at these limits (the same settings): no re-run
+        return _Candidate(Limits(band, ratio), Relaxation(d.problem.settings, d, True))
     for _ in range(max_tries):
         relaxed = replace(settings, band=None if settings.band is None else band, ratio_max=ratio)
         d = design_classes(evaluator, relaxed, x_continuous, method, say)
@@ -371,7 +373,8 @@ def optimise(evaluator: Evaluator, method: str = "convex", settings: Settings | 
     summary = {"method": method, "objective": settings.objective, "settings": asdict(settings),
                "objective_value": head["objective_value"], "feasible": head["feasible"], "margins": head["margins"],
                "continuous": {"objective_value": cont.problem.objective_value(K1), "margins": cont.problem.margins(K1),
-                              "message": cont.result.message},
+                              "message": cont.result.message, "evaluations": cont.problem.n_evaluations,
+                              "evaluation_s": cont.problem.evaluation_s, "wall_s": cont.wall_s},
                "iterations": {"continuous": cont.result.iterations, **final.iterations},
                "evaluations": cont.problem.n_evaluations + final.evaluations, "classes": head["classes"]}
     relaxed = None
