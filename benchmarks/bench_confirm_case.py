@@ -24,6 +24,7 @@ import time
 from types import SimpleNamespace
 
 import numpy as np
+from machine_info import machine
 
 from padopt.dynamics.cases import case_track, design_case
 from padopt.dynamics.coupled import prepare
@@ -48,8 +49,7 @@ from padopt.dynamics.integrator import (
 from padopt.dynamics.march import newmark_coefficients, track_free_response
 from padopt.fe.banded import band_solve
 from padopt.layout.load import load_layout
-from padopt.workflows.confirm import _summary_ranges
-from machine_info import machine
+from padopt.workflows.confirm import summary_ranges
 
 PARTS = ("track_s", "prepare_s", "envelope_arrays_s", "integration_s", "loop_track_s", "loop_contact_s",
          "loop_vehicle_s", "evaluation_s", "case_s")
@@ -75,7 +75,7 @@ def one_case(layout, legacy: bool, lead_end_m: float, profile_loop: bool) -> tup
         t2 = time.perf_counter()
         result = model.run(profile=profile_loop, legacy=legacy)
         t3 = time.perf_counter()
-        evaluate(result, _summary_ranges(track.layout), load_evaluation())
+        evaluate(result, summary_ranges(track.layout), load_evaluation())
         t4 = time.perf_counter()
         env = envelope_build_s(model)
     prep = (t2 - t1) - (env if legacy else 0.0)

@@ -4,7 +4,11 @@ rails. --quick: plain track, 20 m. --compare N: N rounds alternating the full mo
 full model laterally rigid and the vertical model (padopt confirm's engine) on the same cn18 case; medians and
 the same-run ratios against the vertical model.
 
-    python benchmarks/bench_full_dynamics.py [--quick] [--rigid-lateral] [--compare 3]
+--elements: the same cn18 case with the yaw dampers as Maxwell elements and the bump stops in the loop (the
+default) and without them (plain yaw dampers, no stops), one after the other: per-panel maxima and wall
+times. --normal: the same with the Hertz and the semi-Hertz normal contact.
+
+    python benchmarks/bench_full_dynamics.py [--quick] [--rigid-lateral] [--compare 3] [--elements] [--normal]
 """
 from __future__ import annotations
 
@@ -15,7 +19,8 @@ import time
 import numpy as np
 
 import padopt
-from padopt.dynamics.full_contact import wheelset_forces
+from padopt.dynamics.full_contact import ContactParameters, wheelset_forces
+from padopt.dynamics.full_march import LoopSuspension
 from padopt.dynamics.full_model import full_setup, rigid_plain_schedule, run_full_case, static_rigid
 
 
@@ -64,12 +69,39 @@ def compare(rounds: int) -> None:
               f"{statistics.median(t) / base:.2f}")
 
 
+PANEL_KEYS = ("wheelset_lateral_max_mm", "carbody_lateral_acc_max_m_s2", "derailment_coefficient_max",
+              "lateral_force_max_kN", "wheel_force_max_kN")
+
+
+def variants(runs: dict) -> None:
+    """Run each variant (name -> run_full_case keywords) on cn18 in turn; print per-panel maxima, wall times."""
+    results = {}
+    for name, kw in runs.items():
+        t0 = time.perf_counter()
+        r = run_full_case("cn18", "original", 250.0, **kw)
+        results[name] = (r, time.perf_counter() - t0)
+        print(f"{name}: wall {results[name][1]:.1f} s, integration {r.timing['integration_s']:.1f} s, "
+              f"iterations per step {r.iterations[1:].mean():.2f}", flush=True)
+    for panel in ("switch", "closure", "crossing", "all"):
+        for key in PANEL_KEYS:
+            vals = "  ".join(f"{name} {r.panels[panel][key]:.4f}" for name, (r, _) in results.items())
+            print(f"{panel:9s} {key:32s} {vals}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--rigid-lateral", action="store_true")
     ap.add_argument("--compare", type=int, default=0, metavar="N")
+    ap.add_argument("--elements", action="store_true")
+    ap.add_argument("--normal", action="store_true")
     a = ap.parse_args()
+    if a.elements:
+        variants({"Maxwell + stops": {}, "plain dampers": {"suspension": LoopSuspension(False, False)}})
+        return
+    if a.normal:
+        variants({"hertz": {}, "semi_hertz": {"contact": ContactParameters(normal="semi_hertz")}})
+        return
     if a.compare:
         compare(a.compare)
         return

@@ -291,6 +291,7 @@ def _speed_list(text: str) -> tuple[float, ...]:
         raise argparse.ArgumentTypeError(exc.reason) from None
 
 
+RANK_BY_DEFAULT = "P2_kN,carbody_acc_weighted_max_m_s2"
 CONFIRM_OPTIONS = {"speed_kmh": "--speed", "route": "--route", "direction": "--direction",
                    "diverging_speed_kmh": "--diverging-speed", "n_jobs": "--jobs", "dt": "--dt", "seeds": "--seeds",
                    "rank_by": "--rank-by"}
@@ -335,10 +336,16 @@ def _confirm_full(args, designs, out) -> int:
     from padopt.workflows.confirm_full import confirm_full, full_table
 
     dt = args.dt if args.dt is not None else 1e-4
+    for option, given in (("--evaluation", args.evaluation is not None),
+                          ("--rank-by", args.rank_by != RANK_BY_DEFAULT),
+                          ("--diverging-speed", args.diverging_speed is not None)):
+        if given:
+            raise InputError("not used by the full model (no P1/P2 evaluation or ranking, no diverging route "
+                             "yet); run it with --model vertical", entry=option)
     try:
         summary = confirm_full(designs, layout=args.layout, speeds_kmh=list(args.speed), route=args.route,
                                direction=args.direction, out_dir=out, n_jobs=args.jobs, dt=dt,
-                               irregularity=args.irregularity, seeds=args.seeds)
+                               irregularity=args.irregularity, seeds=args.seeds, progress=not args.quiet)
     except InputError as exc:
         entry = {"irregularity": "--irregularity", **CONFIRM_OPTIONS}.get(exc.entry)
         if entry and not exc.source:
@@ -592,13 +599,13 @@ def build_parser() -> argparse.ArgumentParser:
                          "(german_low, german_high, chinese_ballastless), optional band in m and :nocross, "
                          "e.g. german_low:1-120")
     cf.add_argument("--seeds", type=_ranged(int, 1, 1000), default=1, help="realisations of a spectrum (seeds 1..N)")
-    cf.add_argument("--rank-by", default="P2_kN,carbody_acc_weighted_max_m_s2",
+    cf.add_argument("--rank-by", default=RANK_BY_DEFAULT,
                     help="comma-separated evaluation metrics ranking the designs per panel (the first decides)")
     cf.add_argument("--evaluation", default=None, metavar="FILE",
                     help="evaluation data file (filters, limits; default padopt/data/evaluation/default.toml)")
     cf.add_argument("--model", choices=("vertical", "full"), default="vertical",
                     help="vertical: the 17-DOF car on the vertical track (default, fast screening); full: the 31-DOF "
-                         "car on real profiles with FASTSIM creep (main route, facing, smooth rails so far)")
+                         "car on real profiles with FASTSIM creep (main route; facing, trailing; irregularity and seeds)")
     cf.add_argument("--quiet", action="store_true")
     _json_option(cf)
     _any_layout_option(cf)

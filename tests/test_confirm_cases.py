@@ -17,7 +17,7 @@ from padopt.dynamics.track import extend_layout, load_track_dynamics
 from padopt.errors import InputError
 from padopt.io.confirm_report import ranking_table
 from padopt.layout.load import load_layout
-from padopt.workflows.confirm import CaseRun, RunSettings, _case_key, confirm
+from padopt.workflows.confirm import CaseRun, RunSettings, case_key, confirm
 
 SHORT = {"n_jobs": 2, "lead_start_m": -17.0, "lead_end_m": -16.5, "progress": False, "figures": False}
 
@@ -103,9 +103,9 @@ def test_the_resume_key_differs_between_operating_cases():
     case = Case("uniform")
     ops = [OperatingCase("main", "facing", 250.0), OperatingCase("main", "facing", 300.0, "t"),
            OperatingCase("main", "trailing", 250.0, "t"), OperatingCase("diverging", "facing", 80.0, "t")]
-    keys = [_case_key(CaseRun(case, None, op), {"layout": "cn18"}, "digest", settings) for op in ops]
+    keys = [case_key(CaseRun(case, None, op), {"layout": "cn18"}, "digest", settings) for op in ops]
     assert len(set(keys)) == len(keys)
-    again = _case_key(CaseRun(case, None, OperatingCase("main", "facing", 300.0, "other")), {"layout": "cn18"},
+    again = case_key(CaseRun(case, None, OperatingCase("main", "facing", 300.0, "other")), {"layout": "cn18"},
                       "digest", settings)
     assert again == keys[1]  # the key is the content, not the name
 

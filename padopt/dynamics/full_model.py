@@ -16,7 +16,8 @@ from functools import lru_cache
 import numpy as np
 
 from padopt.dynamics import full_lateral, full_track
-from padopt.dynamics.cases import case_track, design_case
+from padopt.dynamics.cases import Case, case_track, design_case
+from padopt.dynamics.contact_geometry import QUANTITIES
 from padopt.dynamics.coupled import prepare
 from padopt.dynamics.full_contact import (
     N_SLOT_OUT,
@@ -29,9 +30,18 @@ from padopt.dynamics.full_contact import (
     contact_prm,
     hertz_at,
     hertz_ratio_table,
+    normal_tables,
 )
-from padopt.dynamics.full_march import StepSystem, march_rigid, static_solve
+from padopt.dynamics.full_march import (
+    LoopSuspension,
+    StepSystem,
+    march_rigid,
+    static_solve,
+    step_system,
+    without_elements,
+)
 from padopt.dynamics.integrator import Newmark
+from padopt.dynamics.irregularity import RailProfile
 from padopt.dynamics.march import newmark_coefficients
 from padopt.dynamics.track_lateral import lateral_track
 from padopt.dynamics.vehicle_full import FullVehicle, linear_creep, load_full_vehicle
@@ -51,6 +61,7 @@ __all__ = [
     "wheel_outputs",
 ]
 
+N_QUANTITIES = len(QUANTITIES)  # the tables' geometric quantities; a semi-Hertz set appends its law
 TOL_M = 1e-12  # modified-Newton tolerance on the DOFs (m, rad) and the rail displacement under a contact
 
 
@@ -81,6 +92,8 @@ def _hertz_stiffness(tables: TableSet, ht: np.ndarray, load_N: float, cp: Contac
     A = math.cos(g[4]) / (2.0 * g[3])
     B = max(0.5 * (g[5] + g[6]), cp.min_lateral_curvature_per_m)
     C_H = hertz_at(ht, A, B)[0]
+    if cp.normal == "semi_hertz":  # the entry's semi-Hertzian law (full_contact.normal_tables): n N / delta
+        return float(g[N_QUANTITIES + 2] * g[N_QUANTITIES] / g[N_QUANTITIES + 1])
     return 1.5 * C_H ** (2.0 / 3.0) * load_N ** (1.0 / 3.0)
 
 
@@ -102,22 +115,20 @@ def _contact_tangent(car: FullVehicle, tables: TableSet, ht, speed: float, a1: f
 
 
 def full_setup(speed_m_s: float, dt: float = 1e-4, car: FullVehicle | str = "crh2_full",
-               tables: TableSet | None = None, contact: ContactParameters | None = None) -> FullSetup:
-    """The step system of the car at speed_m_s (> 0) with time step dt (s)."""
+               tables: TableSet | None = None, contact: ContactParameters | None = None,
+               suspension: LoopSuspension | None = None) -> FullSetup:
+    """The step system of the car at speed_m_s (> 0) with time step dt (s); suspension: the Maxwell yaw
+    dampers and bump stops in the loop (full_march.LoopSuspension, default both)."""
     car = load_full_vehicle(car) if isinstance(car, str) else car
     tables = tables or plain_tables()
     cp = contact or ContactParameters()
+    tables = normal_tables(tables, cp, car.total_weight_N() / 8.0)
     ht = hertz_ratio_table(cp.youngs_modulus_Pa, cp.poisson)
     nm = Newmark(dt)
-    M, K, C = car.mass_matrix(), car.stiffness_matrix(), car.damping_matrix()
-    A = K + nm.a0 * M + nm.a1 * C
     T = _contact_tangent(car, tables, ht, speed_m_s, nm.a1, cp)
     Ts = T  # statics: the step's tangent (its creep terms hold the car's free lateral and yaw)
-    dofs = car.wheelset_dofs()
-    ws = np.array([[d[m] for m in ("lateral", "bounce", "roll", "yaw")] for d in dofs.values()], np.int64)
-    sy = StepSystem(M, C, A, np.linalg.inv(A + T), car.gravity_force(), ws, tables.data, tables.grid, ht,
-                    contact_prm(speed_m_s, tables.r_roll, cp))
-    return FullSetup(car, tables, sy, K, speed_m_s, dt, cp, np.linalg.inv(K + Ts))
+    sy = step_system(car, nm, T, tables, ht, contact_prm(speed_m_s, tables.r_roll, cp), suspension)
+    return FullSetup(car, tables, sy, sy.stiffness, speed_m_s, dt, cp, np.linalg.inv(sy.stiffness + Ts))
 
 
 def rigid_plain_schedule(n: int, tables: TableSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -217,7 +228,8 @@ def free_wheelsets(setup: FullSetup) -> FullSetup:
     zero = np.zeros((31, 31))
     A = nm.a0 * M
     tangent = A + _contact_tangent(car, setup.tables, sy.hertz, setup.speed_m_s, nm.a1, setup.contact)
-    free = sy._replace(damping=zero, effective=A, tangent_inverse=np.linalg.inv(tangent), gravity=load)
+    free = without_elements(sy)._replace(damping=zero, effective=A, tangent_inverse=np.linalg.inv(tangent),
+                                         gravity=load)
     static_t = _contact_tangent(car, setup.tables, sy.hertz, setup.speed_m_s, nm.a1, setup.contact)
     body = np.ones(31)
     body[sy.ws_dofs.ravel()] = 0.0
@@ -238,13 +250,16 @@ class _Records:
     iterations: np.ndarray
 
 
-def _flexible_parts(layout, design, speed_kmh: float, route: str, dt: float, lead_start_m, lead_end_m):
-    """(vertical CoupledModel, lateral track, tables, slot tables, lateral slot points); timing (s)."""
+def _flexible_parts(layout, design, speed_kmh: float, route: str, dt: float, lead_start_m, lead_end_m,
+                    direction: str = "facing", irregularity=None):
+    """(vertical CoupledModel, lateral track, tables, slot tables, lateral slot points); timing (s).
+    design: a design (see run_full_case) or a cases.Case ('uniform' included)."""
     timing = {}
     t0 = time.perf_counter()
-    track = case_track(design_case(design, layout), layout, route)
+    case = design if isinstance(design, Case) else design_case(design, layout)
+    track = case_track(case, layout, route)
     model = prepare(track, vehicle="crh2", route=route, speed_kmh=speed_kmh, dt=dt, lead_start_m=lead_start_m,
-                    lead_end_m=lead_end_m)
+                    lead_end_m=lead_end_m, irregularity=irregularity, direction=direction)
     lt = lateral_track(track.layout, design=track.moduli, dynamic_ratios=np.ones(len(track.moduli)),
                        route=route)
     timing["track_s"] = time.perf_counter() - t0
@@ -260,16 +275,25 @@ def _flexible_parts(layout, design, speed_kmh: float, route: str, dt: float, lea
 
 def run_full_case(layout="cn18", design="original", speed_kmh: float = 250.0, route: str = "main", *,
                   dt: float = 1e-4, lead_start_m: float | None = None,
-                  lead_end_m: float | None = None, lateral_flexible: bool = True) -> FullResult:
-    """One run of the full model: the 31-DOF car at speed_kmh (km/h), facing, over the flexible track of
-    `layout` (a Layout or name) under `design` (a design name, file or 'original'), with the vertical model's
-    default span of the leading wheelset (track_dynamics.toml) unless given (m). lateral_flexible: the
-    lateral-torsional track coupled implicitly (padopt.dynamics.full_lateral; docs/full_dynamics.md);
-    False: the rails vertically flexible, laterally rigid."""
+                  lead_end_m: float | None = None, lateral_flexible: bool = True, direction: str = "facing",
+                  irregularity: RailProfile | None = None, suspension: LoopSuspension | None = None,
+                  contact: ContactParameters | None = None) -> FullResult:
+    """One run of the full model: the 31-DOF car at speed_kmh (km/h) over the flexible track of `layout` (a
+    Layout or name) under `design` (a design name, file, 'original', or a cases.Case such as Case('uniform')),
+    with the vertical model's default span of the leading wheelset (track_dynamics.toml) unless given (m,
+    the facing span). lateral_flexible: the lateral-torsional track coupled implicitly
+    (padopt.dynamics.full_lateral; docs/full_dynamics.md); False: the rails vertically flexible, laterally
+    rigid. direction: 'facing' (+x) or 'trailing' (-x, the facing span mirrored about the turnout's centre,
+    coupled.run_span; the car's right wheels stay on the route's inner side, the mirror image of the car,
+    as in the vertical model). irregularity: the vertical irregularity of the rails (irregularity.RailProfile,
+    positive down; None: smooth), under the wheels exactly as the vertical model (schedule.irregularity),
+    entering each contact's vertical gap and, by its rate, the vertical relative velocity (assumption FC1:
+    no lateral alignment). suspension, contact: the car's loop elements and the contact settings
+    (full_setup; defaults: Maxwell yaw dampers and bump stops, Hertz)."""
     lay = load_layout(layout) if isinstance(layout, str) else layout
     model, lt, tables, tabs, lat_pts, timing = _flexible_parts(lay, design, speed_kmh, route, dt,
-                                                               lead_start_m, lead_end_m)
-    setup = full_setup(speed_kmh / 3.6, dt, tables=tables)
+                                                               lead_start_m, lead_end_m, direction, irregularity)
+    setup = full_setup(speed_kmh / 3.6, dt, tables=tables, contact=contact, suspension=suspension)
     t0 = time.perf_counter()
     nm = newmark_coefficients(dt)
     if lateral_flexible:
@@ -279,13 +303,15 @@ def run_full_case(layout="cn18", design="original", speed_kmh: float = 250.0, ro
         lat = full_lateral.RigidLateral()
     timing["lateral_setup_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    start = _flexible_start(model, setup, tabs, lat if lateral_flexible else None, lat_pts)
     n = len(model.t)
+    irr = full_track.slot_irregularity(model.schedule.irregularity, dt, n)
+    start = _flexible_start(model, setup, tabs, lat if lateral_flexible else None, lat_pts,
+                            irr0=None if irr is None else irr[0][0])
     rec = _Records(np.zeros((n, 31)), np.zeros((n, 31)), np.zeros((n, 16, N_SLOT_OUT)), np.zeros((n, 16)),
                    np.zeros(n, np.int64))
     rec.q[0], rec.slots[0], rec.rail_lateral[0] = start.q, start.slots, start.rail_lateral
     full_track.march_flexible(setup.system, model.track_solver.envelope, nm, model.schedule, tabs, lat, start,
-                              rec)
+                              rec, irr=irr)
     timing["integration_s"] = time.perf_counter() - t0
     res = FullResult(model.t, model.schedule.x_lead, rec.q, rec.qdd, rec.slots, rec.rail_lateral,
                      rec.iterations, setup.car.total_weight_N() / 8.0, timing)
@@ -301,8 +327,10 @@ class _Start:
     rail_lateral: np.ndarray
 
 
-def _flexible_start(model, setup: FullSetup, tabs, lat=None, lat_pts=None, passes: int = 4) -> _Start:
-    """The car at rest on the track's static state of the vertical model at step 0; with a lateral track
+def _flexible_start(model, setup: FullSetup, tabs, lat=None, lat_pts=None, passes: int = 4,
+                    irr0=None) -> _Start:
+    """The car at rest on the track's static state of the vertical model at step 0 (irr0 (16,): the
+    vertical irregularity under the slots, m, positive down, added to the rail top); with a lateral track
     lat, that track at rest under the car's static forces too (lat.u = K^-1 f, the car re-solved on the
     displaced rails, `passes` times)."""
     init = model.initial_state()
@@ -311,7 +339,7 @@ def _flexible_start(model, setup: FullSetup, tabs, lat=None, lat_pts=None, passe
     z = np.einsum("ij,ij->i", s.shape[0], init.u[:nr][s.dofs[0]]) + s.c_local[0] * init.P
     rail = np.zeros((16, 4))
     active = tabs[0][0] >= 0
-    rail[:, 1] = np.where(active, z, 0.0)
+    rail[:, 1] = np.where(active, z + (0.0 if irr0 is None else irr0), 0.0)
     q, out = static_rigid(setup, tabs[0][0], tabs[1][0], tabs[2][0], rail)
     for _ in range(passes if lat is not None else 0):
         d, w, r = (p[0] for p in lat_pts)

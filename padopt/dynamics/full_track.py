@@ -16,13 +16,21 @@ from numba import njit
 
 from padopt.dynamics.envelope import chains_advance, envelope_solve_window, track_predict
 from padopt.dynamics.full_contact import OUT_FY, OUT_Q, OUT_YRAIL
-from padopt.dynamics.full_march import RAIL_AXIS_FROM_GAUGE_M, newmark_update, solve_step, vehicle_history
+from padopt.dynamics.full_march import (
+    RAIL_AXIS_FROM_GAUGE_M,
+    newmark_update,
+    solve_step,
+    vehicle_advance,
+    vehicle_history,
+    vehicle_start,
+)
 
 __all__ = [
     "RAIL_AXIS_FROM_GAUGE_M",
     "G_contact",
     "lateral_slot_points",
     "march_flexible",
+    "slot_irregularity",
     "slot_tables",
 ]
 
@@ -53,6 +61,18 @@ def slot_tables(paths: dict, wheel_x: np.ndarray, rail: np.ndarray, tables) -> t
     absent = rail < 0
     ta[absent], tb[absent] = -1, -1
     return ta, tb, tt
+
+
+def slot_irregularity(wheel_irregularity: np.ndarray | None, dt: float, n: int) -> tuple | None:
+    """(offset, rate) (n, 16) per step and slot: the vertical irregularity under each wheel (n, 8) (m,
+    positive down; the vertical model's schedule.irregularity) on both of the wheel's slots, and its rate
+    along the wheel's path (m/s; second-order differences over the steps, dt (s) apart), which enters the
+    contact's vertical relative velocity as a moving rail top would. None (smooth rails) gives None."""
+    if wheel_irregularity is None:
+        return None
+    z = np.repeat(np.asarray(wheel_irregularity, float), 2, axis=1)
+    rate = np.gradient(z, dt, axis=0, edge_order=2) if n > 2 else np.zeros_like(z)
+    return z, rate
 
 
 def lateral_slot_points(lt, layout, rail: np.ndarray, wheel_x: np.ndarray) -> tuple:
@@ -117,12 +137,16 @@ def _rail_load(dofs, shape, P, active, dr):
 
 @njit(cache=True)
 def vertical_step(env, sy, nmc, b, q, qd, q0, ta, tb, tt, rail, dofs, shape, c_local, active, b_r, dr,
-                  window, tol, lat, GL, HL):
+                  window, tol, lat, GL, HL, irr):
     """One step's contact solve on the vertical track: (q_new, slot outputs, iterations); b_r (the free rail
-    response) is left holding the final rail displacement."""
+    response) is left holding the final rail displacement. irr (16,): the vertical irregularity under each
+    slot (m, positive down), added to the rail top's position rail[:, 1] the contacts see (so rail[:, 1] =
+    track displacement + irregularity)."""
     ns = rail.shape[0]
     zstar, z_exact = np.zeros(ns), np.zeros(ns)
     _slot_z(dofs, shape, b_r, active, zstar)
+    for c in range(ns):
+        zstar[c] += irr[c]
     G = G_contact(env.rail_inverse_band, env.band, dofs, shape, c_local, active)
     for c in range(ns):
         rail[c, 1] = zstar[c]
@@ -137,7 +161,7 @@ def vertical_step(env, sy, nmc, b, q, qd, q0, ta, tb, tt, rail, dofs, shape, c_l
         _slot_z(dofs, shape, b_r + dr, active, z_exact)
         err = 0.0
         for c in range(ns):
-            e = z_exact[c] + c_local[c] * P[c] - rail[c, 1]
+            e = z_exact[c] + irr[c] + c_local[c] * P[c] - rail[c, 1]
             err = max(err, abs(e))
             zstar[c] += e
         q0 = qn
@@ -162,10 +186,15 @@ def lateral_forces(out: np.ndarray, active: np.ndarray, dofs: np.ndarray, wts: n
     return f
 
 
-def march_flexible(sy, env, nm, sched, tabs, lat, start, rec, window=400, tol=1e-12):
+def march_flexible(sy, env, nm, sched, tabs, lat, start, rec, window=400, tol=1e-12, irr=None):
     """The coupled loop over the schedule's steps (Python over steps, numba inside each step); lat: the
-    lateral track (full_lateral.WindowedLateral, or RigidLateral)."""
+    lateral track (full_lateral.WindowedLateral, or RigidLateral); irr: (offset, rate) (n, 16) of the
+    vertical irregularity under each slot (m, positive down; m/s along the wheel's path), slot_irregularity;
+    None: smooth rails."""
     ta, tb, tt = tabs
+    if irr is None:
+        irr = (np.zeros(ta.shape), np.zeros(ta.shape))
+    irr_z, irr_rate = irr
     nmc = np.array([nm.a0, nm.a1, nm.a2, nm.dt])
     nr = env.rail_diag.shape[0]
     u_r, v_r, a_r = start.u[:nr].copy(), np.zeros(nr), np.zeros(nr)
@@ -174,6 +203,7 @@ def march_flexible(sy, env, nm, sched, tabs, lat, start, rec, window=400, tol=1e
     w = np.zeros(max(1, int(np.max(np.diff(env.chain_offset)))))
     e = np.zeros(max(1, int(np.max(env.chain_seats))))
     q, qd, qdd = start.q.copy(), np.zeros(31), start.qdd.copy()
+    vehicle_start(sy, q)  # the Maxwell yaw dampers at rest
     rail = np.zeros((16, 4))
     zd = np.zeros(16)
     for step in range(1, len(ta)):
@@ -184,12 +214,13 @@ def march_flexible(sy, env, nm, sched, tabs, lat, start, rec, window=400, tol=1e
         d, s = sched.dofs[step], sched.shape[step]
         _slot_z(d, s, v_r, active, zd)
         lat_c, GL, HL = lat.begin(step, active)
-        rail[:, 0], rail[:, 2], rail[:, 3] = lat_c[0], lat_c[2], zd
+        rail[:, 0], rail[:, 2], rail[:, 3] = lat_c[0], lat_c[2], zd + irr_rate[step]
         qn, out, it = vertical_step(env, sy, nmc, b, q, qd, q0, ta[step], tb[step], tt[step], rail, d, s,
-                                    sched.c_local[step], active, b_r, dr, window, tol, lat_c, GL, HL)
+                                    sched.c_local[step], active, b_r, dr, window, tol, lat_c, GL, HL,
+                                    irr_z[step])
         chains_advance(env, nm.a1, yc, b_r, u_c, v_c, e)
         newmark_update(nm.a0, nm.a2, nm.dt, u_r, v_r, a_r, b_r)
-        newmark_update(nm.a0, nm.a2, nm.dt, q, qd, qdd, qn)
+        vehicle_advance(sy, nm.a0, nm.a2, nm.dt, q, qd, qdd, qn)
         lat.finish(step, out, active, OUT_Q, OUT_FY, OUT_YRAIL)
         rec.q[step], rec.qdd[step], rec.slots[step], rec.iterations[step] = q, qdd, out, it
         rec.rail_lateral[step] = rail[:, 0]

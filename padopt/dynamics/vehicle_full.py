@@ -442,18 +442,25 @@ class FullVehicle:
             modes.append(FullMode(float(np.sqrt(max(value, 0.0)) / (2.0 * np.pi)), label, full))
         return tuple(modes)
 
-    def bump_stop_forces(self, q: np.ndarray) -> np.ndarray:
-        """Lateral bump-stop forces (2,) [N] on the car body, one per bogie, for DOFs q (31,): zero inside
-        the free play, k (|d| - clearance) beyond it, opposing the relative lateral displacement d."""
-        p, h = self.parameters, self.parameters.heights
+    def bump_stop_rows(self) -> np.ndarray:
+        """(2, 31): deflection rows of the lateral bump stops, one per bogie, at the lateral-damper level on the
+        centre line: lateral displacement of the car body's point minus the bogie frame's (m per DOF unit)."""
+        h = self.parameters.heights
         by_name = {b.name: b for b in self.bodies}
-        forces = np.zeros(2)
+        rows = []
         for i in (1, 2):
             point = (by_name[f"bogie{i}"].x_m, 0.0, h["lateral_damper"])
-            d = (point_rows(by_name["carbody"], point)[1] - point_rows(by_name[f"bogie{i}"], point)[1]) @ q
-            excess = max(abs(d) - p.lateral_bump_stop_clearance_m, 0.0)
-            forces[i - 1] = -math.copysign(p.lateral_bump_stop_stiffness_N_per_m * excess, d)
-        return forces
+            rows.append(point_rows(by_name["carbody"], point)[1] - point_rows(by_name[f"bogie{i}"], point)[1])
+        return np.array(rows)
+
+    def bump_stop_forces(self, q: np.ndarray) -> np.ndarray:
+        """Lateral bump-stop forces (2,) [N] on the car body, one per bogie, for DOFs q (31,): zero inside
+        the free play, k (|d| - clearance) beyond it, opposing the relative lateral displacement d
+        (d = bump_stop_rows() @ q). The time loop's kernel is padopt.dynamics.full_march.stop_forces."""
+        p = self.parameters
+        d = self.bump_stop_rows() @ np.asarray(q, float)
+        excess = np.maximum(np.abs(d) - p.lateral_bump_stop_clearance_m, 0.0)
+        return -np.sign(d) * p.lateral_bump_stop_stiffness_N_per_m * excess
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -105,7 +105,7 @@ class CaseRun:
                                                    direction=op.direction)
 
 
-def _summary_ranges(layout, direction: str = "facing") -> dict[str, tuple[float, float]]:
+def summary_ranges(layout, direction: str = "facing") -> dict[str, tuple[float, float]]:
     """x ranges of the leading wheelset (m) for the summary: the panels, the whole turnout and the 15 m of
     plain track before it in the direction of travel (the steady state the car enters from: in front of the
     turnout facing, behind its rear trailing)."""
@@ -116,11 +116,11 @@ def _summary_ranges(layout, direction: str = "facing") -> dict[str, tuple[float,
     return ranges
 
 
-def _fingerprint(obj) -> str:
+def fingerprint(obj) -> str:
     return hashlib.sha1(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def _inputs_digest(base: Layout, vehicle: str, geometry: str | None, params_source: str) -> str:
+def inputs_digest(base: Layout, vehicle: str, geometry: str | None, params_source: str) -> str:
     """A digest of the contents of every input a run reads (layout, vehicle, rail geometry, track dynamics)
     and the padopt version, so that a resumed study re-runs a case whenever one of those files changed."""
     h = hashlib.sha1(__version__.encode())
@@ -149,7 +149,7 @@ def run_case(case: Case, settings: RunSettings, seed: int | None = None) -> tupl
                           geometry=settings.geometry, dt=settings.dt, lead_start_m=settings.lead_start_m,
                           lead_end_m=settings.lead_end_m, irregularity=profile, direction=settings.direction)
         t_eval = time.perf_counter()
-        ranges = _summary_ranges(track.layout, settings.direction)
+        ranges = summary_ranges(track.layout, settings.direction)
         evaluation = evaluate(result, ranges, settings.evaluation)
         wall = time.perf_counter() - t0
     entry = {"design": case.name, "seed": seed,
@@ -169,7 +169,7 @@ def _run_and_write(run: CaseRun, settings: RunSettings, out_dir: Path, csv_every
 # ----------------------------------------------------------------------------------------------------------
 # The study
 # ----------------------------------------------------------------------------------------------------------
-def _cases(designs, base: Layout) -> list[Case]:
+def confirm_cases(designs, base: Layout) -> list[Case]:
     """'uniform' first, then one case per design (its moduli resolved once); names must be unique."""
     cases = [Case(UNIFORM)]
     for d in designs:
@@ -180,7 +180,7 @@ def _cases(designs, base: Layout) -> list[Case]:
     return cases
 
 
-def _runs(cases: list[Case], seeds: list[int | None], ops=(None,)) -> list[CaseRun]:
+def case_runs(cases: list[Case], seeds: list[int | None], ops=(None,)) -> list[CaseRun]:
     """Every case on every seed in every operating case: operating-case-major, then seed-major per design
     (uniform first)."""
     return [CaseRun(c, s, op) for op in ops for c in cases for s in seeds]
@@ -201,7 +201,7 @@ def _operating_key(op: OperatingCase | None, settings: RunSettings) -> dict:
             "lead_end_m": p.lead_end_m if settings.lead_end_m is None else settings.lead_end_m}
 
 
-def _case_key(run: CaseRun, meta: dict, inputs: str, settings: RunSettings | None = None) -> str:
+def case_key(run: CaseRun, meta: dict, inputs: str, settings: RunSettings | None = None) -> str:
     """The resume key of a run: the set-up (meta without the list of seeds, the ranking and the operating
     entries), its operating case (route, direction, speed, span), its plate moduli (rounded to 1e-3 N/m per
     m), its seed and the inputs' digest (files, irregularity, evaluation)."""
@@ -211,11 +211,11 @@ def _case_key(run: CaseRun, meta: dict, inputs: str, settings: RunSettings | Non
         design = {"moduli": design, "dynamic_ratios": np.nan_to_num(case.dynamic_ratios, nan=0.0).round(6).tolist()}
     setup = {k: v for k, v in meta.items() if k not in _OPERATING_META}
     operating = _operating_key(run.op, settings) if settings is not None else None
-    return _fingerprint({"meta": setup, "operating": operating, "design": design, "inputs": inputs,
+    return fingerprint({"meta": setup, "operating": operating, "design": design, "inputs": inputs,
                          "seed": run.seed})
 
 
-def _reusable(summary_path: Path, keys: dict[str, str]) -> dict:
+def reusable_cases(summary_path: Path, keys: dict[str, str]) -> dict:
     """The cases of an earlier summary in the same folder with the same key and their time series present;
     a case found under another name (an operating case listed in another order) is taken over with a copy of
     its time series."""
@@ -237,7 +237,7 @@ def _reusable(summary_path: Path, keys: dict[str, str]) -> dict:
     return out
 
 
-def _ordered(summary: dict, runs) -> dict:
+def ordered_summary(summary: dict, runs) -> dict:
     return {"meta": summary["meta"],
             "cases": {r.name: summary["cases"][r.name] for r in runs if r.name in summary["cases"]}}
 
@@ -246,15 +246,16 @@ def _numeric(entry: dict) -> dict:
     return {k: v for k, v in entry.items() if isinstance(v, int | float) and not isinstance(v, bool)}
 
 
-def design_statistics(cases: dict, runs: list[CaseRun]) -> dict:
-    """Per design and panel, seed_statistics (n, mean, std, p95, min, max) of every evaluated metric over the
-    design's runs; the runs' names."""
+def design_statistics(cases: dict, runs: list[CaseRun], field: str = "evaluation") -> dict:
+    """Per design and panel, seed_statistics (n, mean, std, p95, min, max) of every metric of each run's
+    `field` ({panel: {metric: value}}; the evaluation, or the full model's panel maxima) over the design's
+    runs; the runs' names."""
     out = {}
     for run in runs:
         d = out.setdefault(run.case.name, {"cases": [], "panels": {}})
         d["cases"].append(run.name)
     for d in out.values():
-        entries = [cases[n]["evaluation"] for n in d["cases"] if n in cases]
+        entries = [cases[n][field] for n in d["cases"] if n in cases]
         for panel in entries[0] if entries else {}:
             metrics = _numeric(entries[0][panel]) | {k: None for e in entries for k in _numeric(e.get(panel, {}))}
             d["panels"][panel] = {k: seed_statistics([e.get(panel, {}).get(k) for e in entries]) for k in metrics}
@@ -297,7 +298,7 @@ def _meta(layout_label: str, settings: RunSettings, vehicle: str, geometry: str 
             "evaluation_file": settings.evaluation.source, "rank_by": list(rank_by)}
 
 
-def _seed_list(seeds, irregularity: IrregularitySource | None) -> list[int | None]:
+def seed_numbers(seeds, irregularity: IrregularitySource | None) -> list[int | None]:
     """seeds (a count N: 1..N, or a list of whole numbers >= 0) for a spectrum; [None] otherwise (1 only)."""
     if isinstance(seeds, bool) or not isinstance(seeds, int | list | tuple):
         raise InputError(f"must be a whole number or a list of them, got {seeds!r}", entry="seeds")
@@ -341,7 +342,7 @@ def _check_arguments(layout, speed_kmh, route, direction, diverging_speed_kmh, d
     return operating_cases(routes, directions, speeds, div)
 
 
-def _wheel_span(settings: RunSettings, ops=(None,)) -> tuple[float, float]:
+def wheel_span(settings: RunSettings, ops=(None,)) -> tuple[float, float]:
     """x range (m) the wheels cover in the runs of the operating cases `ops`: from the rear wheelset's
     furthest position to the leading wheelset's, whichever the direction."""
     p = settings.params
@@ -359,13 +360,13 @@ def _wheel_span(settings: RunSettings, ops=(None,)) -> tuple[float, float]:
     return lo, hi
 
 
-def _check_irregularity(settings: RunSettings, seeds: list[int | None], out: Path, ops=(None,)) -> list[Path]:
+def check_irregularity(settings: RunSettings, seeds: list[int | None], out: Path, ops=(None,)) -> list[Path]:
     """Before any run: the irregularity covers the wheels' span (realised for the first seed); the files
     irregularity_s<seed>.csv to write (the generated profile of each seed, the same for every design)."""
     irr = settings.irregularity
     if irr is None:
         return []
-    x0, x1 = _wheel_span(settings, ops)
+    x0, x1 = wheel_span(settings, ops)
     irr.realise(seeds[0]).at("left", np.array([x0, x1]))
     return [out / f"irregularity_s{s}.csv" for s in seeds] if irr.is_random else []
 
@@ -399,7 +400,7 @@ def _execute(todo: list[CaseRun], keys: dict, summary: dict, runs, settings: Run
         for name, entry in tqdm(results, total=len(todo), desc="dynamics", disable=not progress):
             entry["key"] = keys[name]
             summary["cases"][name] = entry
-            write_json_atomic(summary_path, _ordered(summary, runs))
+            write_json_atomic(summary_path, ordered_summary(summary, runs))
 
 
 def _default_folder(base: Layout, route, speeds, direction) -> Path:
@@ -471,22 +472,22 @@ def confirm(designs=("original", "table2"), layout="cn18", speed_kmh=250.0, rout
     settings = RunSettings(base, track_params, load_vehicle(vehicle),
                            load_rail_geometry(geometry or DEFAULT_RAIL_GEOMETRY), ops[0].route, ops[0].speed_kmh,
                            dt, lead_start_m, lead_end_m, irr, ev, ops[0].direction)
-    seed_list, rank_by = _seed_list(seeds, irr), _check_rank_by(rank_by, ev)
+    seed_list, rank_by = seed_numbers(seeds, irr), _check_rank_by(rank_by, ev)
     meta = _meta(layout_label, settings, vehicle, geometry, [s for s in seed_list if s is not None], rank_by)
-    inputs = _fingerprint([_inputs_digest(base, vehicle, geometry, track_params.source), ev.digest,
+    inputs = fingerprint([inputs_digest(base, vehicle, geometry, track_params.source), ev.digest,
                            irr.describe() if irr is not None else None])
-    runs = _runs(_cases(designs, base), seed_list, ops)
-    irregularity_files = _check_irregularity(settings, seed_list, out, ops)
+    runs = case_runs(confirm_cases(designs, base), seed_list, ops)
+    irregularity_files = check_irregularity(settings, seed_list, out, ops)
     out.mkdir(parents=True, exist_ok=True)  # only once every input has been read and checked
     for path, seed in zip(irregularity_files, seed_list):
-        write_irregularity_csv(irr.realise(seed), path, *_wheel_span(settings, ops))
-    keys = {r.name: _case_key(r, meta, inputs, settings) for r in runs}
-    summary = {"meta": meta, "cases": _reusable(out / "summary.json", keys)}
+        write_irregularity_csv(irr.realise(seed), path, *wheel_span(settings, ops))
+    keys = {r.name: case_key(r, meta, inputs, settings) for r in runs}
+    summary = {"meta": meta, "cases": reusable_cases(out / "summary.json", keys)}
     todo = [r for r in runs if r.name not in summary["cases"]]
     if todo:
         _execute(todo, keys, summary, runs, settings, out, n_jobs, csv_every, progress)
     first = [r for r in runs if r.op == ops[0]]
-    summary = {**_ordered(summary, runs), "reused": [r.name for r in runs if r not in todo]}
+    summary = {**ordered_summary(summary, runs), "reused": [r.name for r in runs if r not in todo]}
     summary["designs"] = design_statistics(summary["cases"], first)
     summary["ranking"] = ranking(summary["cases"], first, rank_by)
     summary["operating_cases"] = _by_operating_case(summary, runs, ops, settings, rank_by)
