@@ -432,6 +432,33 @@ def test_range_search_never_worsens_and_keeps_runs_manufacturable(cn18_evaluator
     assert np.allclose(found.values, np.round(found.values / 2.0) * 2.0)
 
 
+def test_penalised_many_gives_each_penalised_value_in_order_whatever_the_threads(stiff_problem):
+    problem = stiff_problem[0]
+    xs = [_x_and_direction(problem.n, seed=s)[0] for s in range(5)]
+    one_by_one = [problem.penalised(x) for x in xs]
+    assert problem.penalised_many(xs, workers=1) == one_by_one
+    assert problem.penalised_many(xs, workers=3) == one_by_one
+
+
+def test_a_relocation_finds_the_same_candidate_with_one_or_several_threads(cn18_evaluator, monkeypatch):
+    import padopt.optimise.search as search
+    s = Settings(band=0.10, max_classes=4, min_run=3)
+    start = _segmented(cn18_evaluator, s, 1.0, seed=1)
+    x_plates = np.full(len(design_plates(cn18_evaluator.layout)), 60.0)
+    placements = search_runs(cn18_evaluator, s, start.runs, start.values, max_evaluations=1).runs
+    found = {}
+    for workers in (1, 2):
+        monkeypatch.setattr(search, "SEARCH_WORKERS", workers)
+        srch = search._Search(cn18_evaluator, s, x_plates, 100)
+        where = {(seq.kind, n): (q, i) for q, seq in enumerate(srch.sequences) for i, n in enumerate(seq.sleepers)}
+        ps = tuple(Placement(*where[(r.kind, r.first_sleeper)], where[(r.kind, r.last_sleeper)][1]) for r in placements)
+        c = search.Candidate(srch.merit(ps, start.values), ps, start.values)
+        found[workers] = (srch.best_relocation(ps, start.values, 0, srch.binding_x(c)), srch.evaluations)
+    (one, n_one), (two, n_two) = found[1], found[2]
+    assert n_one == n_two > 10  # a batch of candidates was scored
+    assert one.merit == two.merit and one.placements == two.placements and np.array_equal(one.values, two.values)
+
+
 def test_a_free_run_is_placed_only_where_it_helps_and_otherwise_left_out(cn18_evaluator):
     # Warm start with one unplaced class: at most one run more than given, never a worse penalised
     # objective, and every returned run a real placed run (min_run sleepers, one kind).

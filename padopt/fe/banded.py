@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ldl_banded(f):
     """In-place banded LDL^T of f (n, p + 1). Returns -1 - j if pivot j is not positive (the matrix is not
     positive definite there), else the number of rows."""
@@ -37,7 +37,7 @@ def ldl_banded(f):
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def band_solve(f, x, start):
     """Solve (L D L^T) x = b in place for one vector b (n,) and a factor f from ldl_banded; b is zero
     before index `start` (skipped)."""
@@ -59,7 +59,7 @@ def band_solve(f, x, start):
         x[j] = s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def selected_inverse(f, width):
     """Band of Z = A^-1 of half-width max(width, p) from the LDL^T factor f, in the same storage:
     zt[i, d] = Z[i + d, i].

@@ -77,7 +77,7 @@ def condense_onto_rows(chain_band: np.ndarray, starts: np.ndarray, ptr: np.ndarr
     return Condensation(chain_band, rail_band, X, x_start, x_len)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _spd_inverse(G, m):
     """Inverse of the SPD m x m matrix G[:m, :m] in place (Gauss-Jordan; the pivots of an SPD matrix are
     positive, so no pivoting)."""
@@ -95,7 +95,7 @@ def _spd_inverse(G, m):
                         G[i, c] -= f * G[j, c]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _condense_rows(chain_factor, starts, ptr, row, dof, rail, X, x_start, x_len):
     """Per chain k: Y_a = A_kk^-1 e_row(a), G[a, b] = Y_b[row(a)], S = G^-1, X_a = sum_b S[b, a] Y_b, and
     S added to the rail band at the rows' DOFs."""
@@ -138,7 +138,7 @@ def _condense_rows(chain_factor, starts, ptr, row, dof, rail, X, x_start, x_len)
                     rail[db, da - db] += 0.5 * (S[a, b] + S[b, a])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _condense_chains(chain_factor, starts, ptr, row, dof, value, rail_diag, rail, X, x_start, x_len):
     """Per chain k: X_c = A_kk^-1 e_row(c) value(c) for its couplings c, and
     rail[db, da - db] += rail_diag(a) [a = b] - value(a) X_b[row(a)] for coupled rail DOFs da >= db."""

@@ -18,6 +18,7 @@ Everything is computed from one Evaluator (exact adjoint gradients, the evaluato
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -252,6 +253,24 @@ class Problem:
         K = self.evaluate(x).K
         margins = self.margins(K)
         return self.objective_value(K, margins) + PENALTY * violation(margins)
+
+    def penalised_many(self, xs, workers: int = 1) -> list[float]:
+        """`penalised` of every x in xs, the evaluations spread over `workers` threads (the evaluator's
+        kernels release the GIL); the same numbers, in the same order, as one call after another."""
+        xs = [np.asarray(x, float) for x in xs]
+        t0 = time.perf_counter()
+        if workers > 1 and len(xs) > 1:
+            with ThreadPoolExecutor(min(workers, len(xs))) as pool:
+                Ks = list(pool.map(lambda x: self.evaluator.evaluate(x * SCALE, self.points), xs))
+        else:
+            Ks = [self.evaluator.evaluate(x * SCALE, self.points) for x in xs]
+        self.n_evaluations += len(xs)
+        self.evaluation_s += time.perf_counter() - t0
+        out = []
+        for K in Ks:
+            margins = self.margins(K)
+            out.append(self.objective_value(K, margins) + PENALTY * violation(margins))
+        return out
 
     def margins(self, K) -> dict:
         """Per constraint family: the limit, the worst value, margin = limit - worst (>= 0 met) and where."""

@@ -10,6 +10,7 @@ two sleepers, which sleepers a class covers decides feasibility. Values in (kN/m
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -22,6 +23,9 @@ from padopt.optimise.segment import snap_to_grid
 
 RELOCATION_REACH = 1.5  # m: a relocated run lies within this of a binding point
 IMPROVEMENT = 1e-12  # a move is taken when it lowers the merit by more than this
+# threads that score a relocation's or a merge's candidates side by side (the evaluator's kernels release the
+# GIL); the search's result does not depend on it
+SEARCH_WORKERS = min(4, os.cpu_count() or 1)
 MOVES = (("first", -1), ("first", 1), ("last", -1), ("last", 1), ("value", -1), ("value", 1), ("value", -2),
          ("value", 2))
 
@@ -109,6 +113,11 @@ class _Search:
         self.evaluations += 1
         return self.problem.penalised(self.plate_vector(placements, values))
 
+    def merits(self, states) -> list[float]:
+        """merit of every (placements, values) in states, evaluated side by side (SEARCH_WORKERS threads)."""
+        self.evaluations += len(states)
+        return self.problem.penalised_many([self.plate_vector(p, v) for p, v in states], SEARCH_WORKERS)
+
     def valid(self, placements, r: int) -> bool:
         """Run r placed inside its sequence, at least min_run long, overlapping no other run."""
         p = placements[r]
@@ -162,7 +171,7 @@ class _Search:
     def best_relocation(self, placements, values, r: int, near) -> Candidate | None:
         """The best placement of run r in a free window of min_run sleepers near a binding point, at its
         value or the continuous optimum's there, the other runs as they are; None if there is none."""
-        best = None
+        states = []
         min_run = self.settings.min_run
         for q, seq in enumerate(self.sequences):
             for i in range(len(seq.sleepers) - min_run + 1):
@@ -176,16 +185,18 @@ class _Search:
                 for value in {values[r], self.window_value(q, i, j)} - {None}:
                     vals = values.copy()
                     vals[r] = value
-                    v = self.merit(moved, vals)
-                    if best is None or v < best.merit:
-                        best = Candidate(v, moved, vals)
+                    states.append((moved, vals))
+        best = None
+        for (moved, vals), v in zip(states, self.merits(states)):  # the first of equal merits, as in order
+            if best is None or v < best.merit:
+                best = Candidate(v, moved, vals)
         return best
 
     def best_merge(self, c: Candidate, near, n_relocated: int = 2) -> Candidate | None:
         """Two runs of one sequence joined (at either value or their grid mean), the freed run placed by
         best_relocation. Every join is scored with the freed run left out; only the n_relocated best are
         relocated."""
-        joins = []
+        tried = []
         for r1 in range(len(c.placements)):
             for r2 in range(len(c.placements)):
                 placements = merged_runs(c.placements, r1, r2)
@@ -194,7 +205,9 @@ class _Search:
                 for value in {c.values[r1], c.values[r2], self.grid(0.5 * (c.values[r1] + c.values[r2]))}:
                     vals = c.values.copy()
                     vals[r1] = value
-                    joins.append((self.merit(placements, vals), r2, placements, vals))
+                    tried.append((r2, placements, vals))
+        merits = self.merits([(placements, vals) for _, placements, vals in tried])
+        joins = [(v, r2, placements, vals) for v, (r2, placements, vals) in zip(merits, tried)]
         best = None
         for _, r2, placements, vals in sorted(joins, key=lambda join: join[0])[:n_relocated]:
             found = self.best_relocation(placements, vals, r2, near)
