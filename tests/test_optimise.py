@@ -293,6 +293,19 @@ def test_every_method_softens_exactly_the_over_stiff_pad_back_to_plain(stiff_pro
     assert np.max(np.abs(np.delete(res.x, col) / k_plain - 1)) < others
 
 
+def test_scipy_on_limits_it_cannot_meet_falls_back_to_its_elastic_mode_and_reaches_the_convex_merit(stiff_problem):
+    """The ratio 1.0005 is out of reach: SLSQP on the plain working set stalls (merit 0.51-0.55 on this
+    track), in elastic mode it reaches the exact penalty's minimum, which the convex method's merit
+    (the same penalty, PENALTY times the violation) also reaches (0.2163 both; convex's own stop 3e-5 above)."""
+    problem, lay, _ = stiff_problem
+    problem = Problem(problem.evaluator, Settings(band=0.0001, ratio_max=1.0005))
+    x0 = np.array([lay.plates[p].pad_modulus / SCALE for p in design_plates(lay)])
+    res = METHODS["scipy"](problem, x0)
+    assert res.message.startswith("elastic")
+    reference = problem.penalised(METHODS["convex"](problem, x0).x)
+    assert problem.penalised(res.x) == pytest.approx(reference, rel=1e-3)
+
+
 def test_the_over_stiff_plate_violates_the_band_before_optimisation(stiff_problem):
     problem, lay, _ = stiff_problem
     x0 = np.array([lay.plates[p].pad_modulus / SCALE for p in design_plates(lay)])

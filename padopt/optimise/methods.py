@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import cvxpy as cp
@@ -21,7 +21,15 @@ import scipy.sparse as sp
 from scipy.optimize import differential_evolution, minimize
 
 from padopt.errors import InputError
-from padopt.optimise.problem import FAMILIES, FEASIBILITY_TOL, NEVER_BINDS, Problem, Regularisation, violation
+from padopt.optimise.problem import (
+    FAMILIES,
+    FEASIBILITY_TOL,
+    NEVER_BINDS,
+    PENALTY,
+    Problem,
+    Regularisation,
+    violation,
+)
 
 K_SCALE = 1e8  # N/m: stiffness values are O(1) after division
 X_SCALE = 100.0  # (kN/mm)/m: pad moduli are O(1) after division (IPOPT's quasi-Newton model)
@@ -280,33 +288,45 @@ WORKING_FTOL = 1e-6  # SLSQP's objective tolerance (absolute, on the scaled obje
 # regularised optimum (and their segmentation missed the ratio by 5 %). Scaled by 100: within 6 (kN/mm)/m of
 # the convex method's optimum and the regularised objective within 3e-6 of it on cn18, in 66 iterations.
 OBJECTIVE_SCALE = 100.0
+# a working-set solve that ends with a relative violation above this is repeated in elastic mode (SLSQP meets
+# its rows to about its tolerance, so a feasible problem ends far below it)
+ELASTIC_RETRY_VIOLATION = 1e-6
 
 
 class _WorkingSetFunctions:
-    """SLSQP's callbacks over z = [x / X_SCALE, a, t] for the rows of one working set (memoised per point)."""
+    """SLSQP's callbacks over z = [x / X_SCALE, a, t, s] for the rows of one working set (memoised per
+    point). s >= 0 is the elastic slack: every constraint row reads g_r <= s and the objective pays
+    PENALTY * s, so the problem always has a feasible point (an infeasible class problem stalled SLSQP
+    on a positive directional derivative); where the constraints can be met and PENALTY exceeds their
+    multipliers, s = 0 at the optimum (the exact penalty)."""
 
-    def __init__(self, problem: Problem, rows: EpigraphRows, working: np.ndarray):
-        self.problem, self.rows, self.working = problem, rows, working
+    def __init__(self, problem: Problem, rows: EpigraphRows, working: np.ndarray, elastic: bool):
+        self.problem, self.rows, self.working, self.elastic = problem, rows, working, elastic
         self.n_rails = len(problem.rails)
         self.objective_scale = OBJECTIVE_SCALE
+        self.on_slack = (rows.family[working] < len(FAMILIES)).astype(float)  # constraint rows, not epigraph
         self._last = None
 
     def split(self, z):
-        n = self.problem.n
-        return z[:n] * X_SCALE, z[n:n + self.n_rails], float(z[-1])
+        """(x ((kN/mm)/m), a, t, s) of an SLSQP point (without the elastic mode z holds no s: s = 0)."""
+        n, nr = self.problem.n, self.n_rails
+        return z[:n] * X_SCALE, z[n:n + nr], float(z[n + nr]), float(z[n + nr + 1]) if self.elastic else 0.0
 
     def at(self, z):
         key = np.asarray(z, float).tobytes()
         if self._last is None or self._last[0] != key:
             p = self.problem
-            x, a, t = self.split(np.asarray(z, float))
+            x, a, t, slack = self.split(np.asarray(z, float))
             e = p.evaluate(x, gradient=True, sparse=p.sparse_gradient)
             dev, logK = p.deviation(e.K), np.log(e.K)
             ddev, dlog = rows_divided(e.dK, p.K_plain), rows_divided(e.dK, e.K)
-            g = row_values(self.rows, dev, logK, a, t)[self.working]
+            g = row_values(self.rows, dev, logK, a, t)[self.working] - self.on_slack * slack
             J = row_jacobian(self.rows, self.working, ddev, dlog, self.n_rails)
             J[:, :p.n] *= X_SCALE
             f, fg = self._objective(x, t, dev, ddev)
+            if self.elastic:
+                J = np.hstack([J, -self.on_slack[:, None]])
+                f, fg = f + PENALTY * slack, np.append(fg, PENALTY)
             self._last = (key, f, fg, g, J)
         return self._last[1:]
 
@@ -372,30 +392,47 @@ def solve_scipy(problem: Problem, x0, max_iterations: int = 100, ftol: float | N
         raise InputError(f"unknown aggregation '{aggregation}' (working_set or ks)", entry="aggregation")
     t0 = time.perf_counter()
     x = np.clip(np.asarray(x0, float), problem.lo, problem.hi)
+    ftol = WORKING_FTOL if ftol is None else ftol
+    found = _working_set_slsqp(problem, x, False, max_iterations, ftol, progress)
+    if violation(problem.margins(problem.evaluate(found.x).K), relative=True) > ELASTIC_RETRY_VIOLATION:
+        # SLSQP stalls on constraints it cannot meet: again in elastic mode, the better by the merit kept
+        elastic = _working_set_slsqp(problem, x, True, max_iterations, ftol, progress)
+        if problem.penalised(elastic.x) < problem.penalised(found.x):
+            found = replace(elastic, iterations=elastic.iterations + found.iterations,
+                            message=f"elastic: {elastic.message}", history=found.history + elastic.history)
+    return replace(found, wall_s=time.perf_counter() - t0)
+
+
+def _working_set_slsqp(problem: Problem, x, elastic: bool, max_iterations: int, ftol: float,
+                       progress) -> MethodResult:
+    """SLSQP on a growing working set of the epigraph rows from x; elastic: with the slack s (see
+    _WorkingSetFunctions), else s is held at 0."""
+    t0 = time.perf_counter()
     rows = epigraph_rows(problem)
     dev, a, t = _epigraph_start(problem, x)
     K = problem.evaluate(x).K
     g = row_values(rows, dev, np.log(K), a, t)
     held = _working(g, rows, np.zeros(len(rows), bool))
-    lo = np.concatenate([problem.lo / X_SCALE, a - 5.0, [0.0]])
-    hi = np.concatenate([problem.hi / X_SCALE, a + 5.0, [NEVER_BINDS]])
-    z = np.concatenate([x / X_SCALE, a, [t]])
+    extra = [max(0.0, float(g[rows.family < len(FAMILIES)].max()))] if elastic else []  # the slack s
+    lo = np.concatenate([problem.lo / X_SCALE, a - 5.0, [0.0] * (1 + len(extra))])
+    hi = np.concatenate([problem.hi / X_SCALE, a + 5.0, [NEVER_BINDS] * (1 + len(extra))])
+    z = np.concatenate([x / X_SCALE, a, [t], extra])
     history: list[float] = []
     iterations, message = 0, ""
     for round_ in range(WORKING_ROUNDS):
         working = np.flatnonzero(held)
-        fns = _WorkingSetFunctions(problem, rows, working)
+        fns = _WorkingSetFunctions(problem, rows, working, elastic)
         res = minimize(fns.objective, z, jac=True, method="SLSQP", bounds=list(zip(lo, hi)),
                        constraints=[{"type": "ineq", "fun": fns.constraints, "jac": fns.jacobian}],
                        callback=_StallStop(problem, history, progress, f"scipy SLSQP, {len(working)} rows",
                                            lambda zz: zz[:problem.n] * X_SCALE),
-                       options={"maxiter": max_iterations, "ftol": WORKING_FTOL if ftol is None else ftol})
+                       options={"maxiter": max_iterations, "ftol": ftol})
         z = np.clip(res.x, lo, hi)
         iterations += int(res.nit)
         message = f"{res.message} ({round_ + 1} working set(s), {len(working)} of {len(rows)} rows)"
-        x, a, t = fns.split(z)
+        x, a, t, slack = fns.split(z)
         K = problem.evaluate(x).K
-        g = row_values(rows, problem.deviation(K), np.log(K), a, t)
+        g = row_values(rows, problem.deviation(K), np.log(K), a, t) - (rows.family < len(FAMILIES)) * slack
         if not (g[~held] > FEASIBILITY_TOL).any():
             break
         held = _working(g, rows, held & (g >= -FEASIBILITY_TOL))  # the previous set's active rows stay
