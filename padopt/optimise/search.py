@@ -92,7 +92,8 @@ class _Search:
         self.x_continuous = None if x_continuous is None else np.asarray(x_continuous)
         self.sleeper_x = layout.sleeper_x
         self.max_evaluations = max_evaluations
-        self.evaluations = 0
+        self.evaluations = 0  # states scored (the budget), repeats included
+        self._scored: dict[bytes, float] = {}  # plate vector -> merit
 
     def budget_left(self) -> bool:
         return self.evaluations < self.max_evaluations
@@ -110,13 +111,18 @@ class _Search:
         return xp
 
     def merit(self, placements, values) -> float:
-        self.evaluations += 1
-        return self.problem.penalised(self.plate_vector(placements, values))
+        return self.merits([(placements, values)])[0]
 
     def merits(self, states) -> list[float]:
-        """merit of every (placements, values) in states, evaluated side by side (SEARCH_WORKERS threads)."""
+        """merit of every (placements, values) in states, evaluated side by side (SEARCH_WORKERS threads).
+        A plate vector scored before is not evaluated again (a quarter of the search's states on cn18 are
+        repeats); the budget counts every state as before, so the search takes the same path."""
         self.evaluations += len(states)
-        return self.problem.penalised_many([self.plate_vector(p, v) for p, v in states], SEARCH_WORKERS)
+        keys = [self.plate_vector(p, v) for p, v in states]
+        new = {x.tobytes(): x for x in keys if x.tobytes() not in self._scored}
+        for key, value in zip(new, self.problem.penalised_many(list(new.values()), SEARCH_WORKERS)):
+            self._scored[key] = value
+        return [self._scored[x.tobytes()] for x in keys]
 
     def valid(self, placements, r: int) -> bool:
         """Run r placed inside its sequence, at least min_run long, overlapping no other run."""
