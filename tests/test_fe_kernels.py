@@ -146,3 +146,35 @@ def test_subdivided_stations_keep_every_key_and_no_element_is_longer_than_asked(
     limit = np.array([0.1, 0.25, 0.5])[np.searchsorted(key, s[1:] - 1e-9) - 1]
     assert np.all(steps <= limit + 1e-12)
     assert len(s) == 1 + 3 + 3 + 3  # ceil(0.3/0.1), ceil(0.7/0.25), ceil(1.05/0.5)
+
+
+# ---- the incremental condensation of the compliance (RowCondensation) -----------------------------------
+def _compliance_by_full_condensation(model, k):
+    from padopt.fe.banded import selected_inverse
+    return selected_inverse(model.factor(k).rail, model.rail_p)[model.out_band, 0]
+
+
+def test_the_compliance_after_changing_a_few_pads_is_the_full_condensation_bit_for_bit(cn18_evaluator):
+    """A local search changes a few plates at a time; only their chains are condensed again, and the
+    rail band is summed in the same order, so the compliance is the full condensation's exactly."""
+    model = cn18_evaluator.model
+    assert model.distributed
+    rng = np.random.default_rng(7)
+    k = cn18_evaluator.k0.copy()
+    for step in range(12):
+        changed = rng.choice(len(k), size=int(rng.integers(1, 6)), replace=False)
+        k = k.copy()
+        k[changed] *= rng.uniform(0.5, 1.6, len(changed))
+        assert np.array_equal(model.compliance(k), _compliance_by_full_condensation(model, k))
+    assert np.array_equal(model.compliance(cn18_evaluator.k0), _compliance_by_full_condensation(model, cn18_evaluator.k0))
+
+
+def test_each_thread_remembers_its_own_last_pads(cn18_evaluator):
+    from concurrent.futures import ThreadPoolExecutor
+    model = cn18_evaluator.model
+    rng = np.random.default_rng(8)
+    ks = [cn18_evaluator.k0 * rng.uniform(0.7, 1.3, len(cn18_evaluator.k0)) for _ in range(6)]
+    with ThreadPoolExecutor(3) as pool:
+        got = list(pool.map(model.compliance, ks))
+    for k, c in zip(ks, got):
+        assert np.array_equal(c, _compliance_by_full_condensation(model, k))

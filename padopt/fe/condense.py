@@ -96,6 +96,34 @@ def _spd_inverse(G, m):
 
 
 @njit(cache=True, nogil=True)
+def _chain_rows_schur(block, row, c0, m, lo, Y, S):
+    """One chain (its factor `block`, rows row[c0:c0 + m]): Y_a = A_kk^-1 e_row(a) into Y[:m], and the
+    Schur complement on its rows S[:m, :m] = G^-1, G[a, b] = Y_b[row(a)] (symmetrised)."""
+    n = block.shape[0]
+    for a in range(m):
+        y = Y[a, :n]
+        y[:] = 0.0
+        r = row[c0 + a] - lo
+        y[r] = 1.0
+        band_solve(block, y, r)
+    for a in range(m):
+        for b in range(m):
+            S[a, b] = 0.5 * (Y[b, row[c0 + a] - lo] + Y[a, row[c0 + b] - lo])
+    _spd_inverse(S, m)
+
+
+@njit(cache=True, nogil=True)
+def _add_schur(S, m, dof, c0, rail):
+    """rail[db, da - db] += (S[a, b] + S[b, a]) / 2 for the rows' band DOFs da >= db."""
+    for a in range(m):
+        da = dof[c0 + a]
+        for b in range(m):
+            db = dof[c0 + b]
+            if da >= db:
+                rail[db, da - db] += 0.5 * (S[a, b] + S[b, a])
+
+
+@njit(cache=True, nogil=True)
 def _condense_rows(chain_factor, starts, ptr, row, dof, rail, X, x_start, x_len):
     """Per chain k: Y_a = A_kk^-1 e_row(a), G[a, b] = Y_b[row(a)], S = G^-1, X_a = sum_b S[b, a] Y_b, and
     S added to the rail band at the rows' DOFs."""
@@ -112,17 +140,7 @@ def _condense_rows(chain_factor, starts, ptr, row, dof, rail, X, x_start, x_len)
         m = c1 - c0
         if m == 0:
             continue
-        block = chain_factor[lo:hi]
-        for a in range(m):
-            y = Y[a, :n]
-            y[:] = 0.0
-            r = row[c0 + a] - lo
-            y[r] = 1.0
-            band_solve(block, y, r)
-        for a in range(m):
-            for b in range(m):
-                S[a, b] = 0.5 * (Y[b, row[c0 + a] - lo] + Y[a, row[c0 + b] - lo])
-        _spd_inverse(S, m)
+        _chain_rows_schur(chain_factor[lo:hi], row, c0, m, lo, Y, S)
         for a in range(m):
             x = X[c0 + a, :n]
             for b in range(m):
@@ -131,11 +149,116 @@ def _condense_rows(chain_factor, starts, ptr, row, dof, rail, X, x_start, x_len)
                     x[i] += s * Y[b, i]
             x_start[c0 + a] = lo
             x_len[c0 + a] = n
-            da = dof[c0 + a]
+        _add_schur(S, m, dof, c0, rail)
+
+
+@njit(cache=True, nogil=True)
+def _update_rows_schur(chains, starts, ptr, row, which, schur, schur_ptr, width):
+    """The chains `which` (their rows of the unfactored band `chains`, copied) factored and their Schur
+    complements written to schur[schur_ptr[k]:] (m_k x m_k, row-major); returns -1 - j for a zero pivot at
+    chain DOF j, else 0."""
+    m_max = 1
+    for k in range(starts.shape[0] - 1):
+        m_max = max(m_max, ptr[k + 1] - ptr[k])
+    Y = np.zeros((m_max, width))
+    S = np.zeros((m_max, m_max))
+    for k in which:
+        lo, hi = starts[k], starts[k + 1]
+        c0 = ptr[k]
+        m = ptr[k + 1] - c0
+        block = chains[lo:hi].copy()
+        info = ldl_banded(block)
+        if info < 0:
+            return -1 - (lo + (-1 - info))
+        if m == 0:
+            continue
+        _chain_rows_schur(block, row, c0, m, lo, Y, S)
+        s0 = schur_ptr[k]
+        for a in range(m):
             for b in range(m):
-                db = dof[c0 + b]
-                if da >= db:
-                    rail[db, da - db] += 0.5 * (S[a, b] + S[b, a])
+                schur[s0 + a * m + b] = S[a, b]
+    return 0
+
+
+@njit(cache=True, nogil=True)
+def _add_all_schur(schur, schur_ptr, ptr, dof, rail):
+    """Every chain's Schur complement added to the rail band, chain by chain (the order of _condense_rows)."""
+    m_max = 1
+    for k in range(ptr.shape[0] - 1):
+        m_max = max(m_max, ptr[k + 1] - ptr[k])
+    S = np.zeros((m_max, m_max))
+    for k in range(ptr.shape[0] - 1):
+        c0 = ptr[k]
+        m = ptr[k + 1] - c0
+        s0 = schur_ptr[k]
+        for a in range(m):
+            for b in range(m):
+                S[a, b] = schur[s0 + a * m + b]
+        _add_schur(S, m, dof, c0, rail)
+
+
+@njit(cache=True, nogil=True)
+def _chain_rows_matvec(indptr, indices, data, k, base, starts, width, which, out):
+    """out[r] = base[r] + sum_e data[e] k[indices[e]] over the flat band entries r of the chains `which`
+    (rows starts[c] * width .. starts[c + 1] * width of a CSR matrix), in CSR order (scipy's products)."""
+    for c in which:
+        for r in range(starts[c] * width, starts[c + 1] * width):
+            s = 0.0
+            for e in range(indptr[r], indptr[r + 1]):
+                s += data[e] * k[indices[e]]
+            out[r] = s + base[r]
+
+
+class RowCondensation:
+    """The condensed rail band of `condense_onto_rows` for the compliance only, remembering the last call:
+    its pad moduli, chain band and each chain's Schur complement. A call rebuilds and refactors only the
+    chains whose pads changed (a local search changes a few plates at a time), then adds every chain's
+    complement to the rail band in chain order, so the rail band is condense_onto_rows's bit for bit.
+    One instance per thread. pad_map: the CSR map from the plates' moduli to the flat chain band (N/m per
+    m to the band's units), chain_base its fixed part."""
+
+    def __init__(self, starts: np.ndarray, ptr: np.ndarray, row: np.ndarray, dof: np.ndarray, width: int,
+                 pad_map, chain_base: np.ndarray):
+        self.starts, self.ptr, self.row, self.dof, self.width = starts, ptr, row, dof, width
+        self.pad_map, self.chain_base = pad_map, chain_base
+        m = np.diff(ptr)
+        self.schur_ptr = np.concatenate([[0], np.cumsum(m * m)]).astype(np.int64)
+        self.schur = np.zeros(int(self.schur_ptr[-1]))
+        entry_chain = np.searchsorted(starts, np.arange(pad_map.shape[0]) // width, side="right") - 1
+        by_plate = pad_map.tocsc()
+        self.plate_chain_ptr = by_plate.indptr
+        self.plate_chain = entry_chain[by_plate.indices]  # the chain of each of a plate's band entries
+        self.k_before: np.ndarray | None = None
+        self.band: np.ndarray | None = None  # the flat chain band (unfactored) of k_before
+
+    def _changed_chains(self, k: np.ndarray) -> np.ndarray:
+        plates = np.flatnonzero(k != self.k_before)
+        if not len(plates):
+            return np.zeros(0, np.int64)
+        p = self.plate_chain_ptr
+        return np.unique(np.concatenate([self.plate_chain[p[j]:p[j + 1]] for j in plates])).astype(np.int64)
+
+    def rail_band(self, k: np.ndarray, rail_base: np.ndarray) -> np.ndarray:
+        """The condensed rail band (not factored) for pad moduli k (checked by the caller). Raises
+        SingularChain."""
+        if self.k_before is None:
+            band = self.pad_map @ k
+            band += self.chain_base
+            which = np.arange(len(self.starts) - 1, dtype=np.int64)
+        else:
+            band, which = self.band, self._changed_chains(k)
+            _chain_rows_matvec(self.pad_map.indptr, self.pad_map.indices, self.pad_map.data, k, self.chain_base,
+                               self.starts, self.width, which, band)
+        self.k_before = None  # until this call succeeds
+        info = _update_rows_schur(band.reshape(-1, self.width), self.starts, self.ptr, self.row, which, self.schur, self.schur_ptr,
+                                  int(np.diff(self.starts).max(initial=1)))
+        if info < 0:
+            j = -1 - info
+            raise SingularChain(int(np.searchsorted(self.starts, j, side="right") - 1), j)
+        self.k_before, self.band = np.array(k, float), band
+        rail = rail_base.copy()
+        _add_all_schur(self.schur, self.schur_ptr, self.ptr, self.dof, rail)
+        return rail
 
 
 @njit(cache=True, nogil=True)

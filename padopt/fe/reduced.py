@@ -21,6 +21,7 @@ Units: SI. Design vector k: the pad modulus under every plate (N/m per m of plat
 """
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -31,7 +32,7 @@ from numba import njit
 from padopt.errors import InputError
 from padopt.fe.assembly import Coo, beam_element_dofs, element_entries
 from padopt.fe.banded import ldl_banded, selected_inverse
-from padopt.fe.condense import Condensation, SingularChain, condense, condense_onto_rows
+from padopt.fe.condense import Condensation, RowCondensation, SingularChain, condense, condense_onto_rows
 from padopt.fe.elements import timoshenko_beam, winkler_foundation
 from padopt.fe.mesh import INSIDE, merge, sleeper_stations, subdivide
 from padopt.fe.seats import SeatCouplings, gap_nodes, seat_couplings
@@ -482,13 +483,29 @@ class ReducedModel:
             raise ValueError("pad moduli must be > 0")
         return k
 
+    def _chain_band(self, k) -> np.ndarray:
+        """The chains' band (unfactored) for pad moduli k (N/m per m)."""
+        chains = self.pad_map @ self._design(k)  # + chain_base, in place: one chain band in memory, not two
+        chains += self.chain_base
+        return chains.reshape(-1, self.chain_width)
+
+    def _singular_chain(self, e: SingularChain) -> InputError:
+        return InputError(f"sleeper {self.chains[e.chain].sleeper}: its plates and sleeper are not "
+                          "restrained (singular support)", source=self.layout.source)
+
+    def _factor_rail(self, rail: np.ndarray) -> np.ndarray:
+        """LDL^T of the condensed rail band in place; InputError where it is singular."""
+        info = ldl_banded(rail)
+        if info < 0:
+            d = -1 - info
+            raise InputError(f"the track is not supported near x = {self._dof_x(d):.3f} m: the stiffness "
+                             "matrix is singular there", source=self.layout.source)
+        return rail
+
     def factor(self, k) -> Condensation:
         """Condense every sleeper and factor the rail band for pad moduli k (N/m per m): the Condensation
         with `rail` the LDL^T factor of the condensed rail band (band numbering)."""
-        k = self._design(k)
-        chains = self.pad_map @ k  # + chain_base, in place: one chain band in memory, not two
-        chains += self.chain_base
-        chains = chains.reshape(-1, self.chain_width)
+        chains = self._chain_band(k)
         try:
             if self.distributed:
                 cond = condense_onto_rows(chains, self.chain_starts, self.seat_ptr, self.seat_row, self.seat_dof,
@@ -497,23 +514,36 @@ class ReducedModel:
                 cond = condense(chains, self.chain_starts, self.seat_ptr, self.seat_row, self.seat_dof,
                                 -self.seat_k, self.rail_base.copy(), self.seat_k)
         except SingularChain as e:
-            raise InputError(f"sleeper {self.chains[e.chain].sleeper}: its plates and sleeper are not "
-                             "restrained (singular support)", source=self.layout.source) from None
-        info = ldl_banded(cond.rail)
-        if info < 0:
-            d = -1 - info
-            raise InputError(f"the track is not supported near x = {self._dof_x(d):.3f} m: the stiffness "
-                             "matrix is singular there", source=self.layout.source)
+            raise self._singular_chain(e) from None
+        self._factor_rail(cond.rail)
         return cond
 
     def _dof_x(self, dof: int) -> float:
         """x (m) of the output nearest to band DOF `dof`."""
         return float(self.outputs.x[np.argmin(np.abs(self.out_band - dof))])
 
+    def _row_condensation(self) -> RowCondensation:
+        """This thread's RowCondensation (it remembers the last call's chains)."""
+        local = self.__dict__.setdefault("_threads", threading.local())
+        rows = getattr(local, "rows", None)
+        # a copy of the model (padopt.fe.support's views) with another chain band must not read this memory
+        if rows is None or rows.chain_base is not self.chain_base or rows.pad_map is not self.pad_map:
+            local.rows = RowCondensation(self.chain_starts, self.seat_ptr, self.seat_row, self.seat_dof,
+                                         self.chain_width, self.pad_map, self.chain_base)
+        return local.rows
+
     def compliance(self, k) -> np.ndarray:
-        """Compliance 1/K (m/N) at every output point for pad moduli k."""
-        zt = selected_inverse(self.factor(k).rail, self.rail_p)
-        return zt[self.out_band, 0]
+        """Compliance 1/K (m/N) at every output point for pad moduli k. With distributed seats the chains
+        whose band did not change since this thread's last call are not condensed again
+        (padopt.fe.condense.RowCondensation): the same numbers bit for bit, about half the time in a
+        local search."""
+        if not self.distributed:
+            return selected_inverse(self.factor(k).rail, self.rail_p)[self.out_band, 0]
+        try:
+            rail = self._row_condensation().rail_band(self._design(k), self.rail_base)
+        except SingularChain as e:
+            raise self._singular_chain(e) from None
+        return selected_inverse(self._factor_rail(rail), self.rail_p)[self.out_band, 0]
 
     def window_dofs(self) -> int:
         """Band half-width (DOFs) that covers GRADIENT_WINDOW metres of track everywhere (computed once)."""

@@ -216,6 +216,7 @@ def supported_model(model, layout: Layout, elements: SleeperElements):
     (support_layout): everything shared but the layout, the chains' band and the chains' fixed parts."""
     entries = sleeper_entries(elements, layout)
     view = copy.copy(model)
+    view.__dict__.pop("_threads", None)  # the compliance's memory of its last call is the model's own
     view.layout = layout
     view.chain_base = supported_band(model.chain_base, elements, entries)
     view.chains = supported_chains(model.chains, elements, entries)
