@@ -307,7 +307,7 @@ def cmd_confirm(args) -> int:
 
     rank_by = tuple(s.strip() for s in args.rank_by.split(",") if s.strip())
     if args.model == "full":
-        return _confirm_full(args, designs, out)
+        return _confirm_full(args, designs, out, rank_by)
     try:
         summary = confirm(designs, layout=args.layout, speed_kmh=list(args.speed), route=args.route,
                           direction=args.direction, diverging_speed_kmh=args.diverging_speed, out_dir=out,
@@ -331,21 +331,19 @@ def cmd_confirm(args) -> int:
     return 0
 
 
-def _confirm_full(args, designs, out) -> int:
-    """`padopt confirm --model full`: the designs with the full vehicle-turnout model."""
+def _confirm_full(args, designs, out, rank_by) -> int:
+    """`padopt confirm --model full`: the designs with the full vehicle-turnout model, evaluated and ranked
+    as the vertical model's (plus the lateral quantities)."""
+    from padopt.io.confirm_report import ranking_table
     from padopt.workflows.confirm_full import confirm_full, full_table
 
     dt = args.dt if args.dt is not None else 1e-4
-    for option, given in (("--evaluation", args.evaluation is not None),
-                          ("--rank-by", args.rank_by != RANK_BY_DEFAULT),
-                          ("--diverging-speed", args.diverging_speed is not None)):
-        if given:
-            raise InputError("not used by the full model (no P1/P2 evaluation or ranking, no diverging route "
-                             "yet); run it with --model vertical", entry=option)
     try:
         summary = confirm_full(designs, layout=args.layout, speeds_kmh=list(args.speed), route=args.route,
                                direction=args.direction, out_dir=out, n_jobs=args.jobs, dt=dt,
-                               irregularity=args.irregularity, seeds=args.seeds, progress=not args.quiet)
+                               irregularity=args.irregularity, seeds=args.seeds, progress=not args.quiet,
+                               rank_by=rank_by, evaluation=args.evaluation,
+                               diverging_speed_kmh=args.diverging_speed)
     except InputError as exc:
         entry = {"irregularity": "--irregularity", **CONFIRM_OPTIONS}.get(exc.entry)
         if entry and not exc.source:
@@ -355,6 +353,9 @@ def _confirm_full(args, designs, out) -> int:
         _print_json({**summary, "wrote": str(out) if out is not None else None})
     else:
         print(full_table(summary))
+        if summary.get("ranking"):
+            print()
+            print(ranking_table(summary))
     return 0
 
 
@@ -600,7 +601,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "e.g. german_low:1-120")
     cf.add_argument("--seeds", type=_ranged(int, 1, 1000), default=1, help="realisations of a spectrum (seeds 1..N)")
     cf.add_argument("--rank-by", default=RANK_BY_DEFAULT,
-                    help="comma-separated evaluation metrics ranking the designs per panel (the first decides)")
+                    help="comma-separated evaluation metrics ranking the designs per panel (the first decides); "
+                         "--model full adds lateral_force_max_kN, derailment_coefficient_max, "
+                         "wheelset_lateral_max_mm, carbody_lateral_acc_max_m_s2 and others")
     cf.add_argument("--evaluation", default=None, metavar="FILE",
                     help="evaluation data file (filters, limits; default padopt/data/evaluation/default.toml)")
     cf.add_argument("--model", choices=("vertical", "full"), default="vertical",

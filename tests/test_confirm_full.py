@@ -15,8 +15,7 @@ def cli(*args):
                           text=True)
 
 
-@pytest.mark.parametrize("option, value, entry", [("route", "diverging", "route"),
-                                                  ("route", "both", "route"),
+@pytest.mark.parametrize("option, value, entry", [("route", "sideways", "route"),
                                                   ("direction", "sideways", "direction"),
                                                   ("irregularity", "no_such_spectrum", "irregularity"),
                                                   ("seeds", 3, "seeds")])
@@ -27,13 +26,19 @@ def test_what_the_full_model_cannot_run_is_refused_by_name(option, value, entry)
     assert exc.value.entry == entry
 
 
+@pytest.mark.parametrize("route", ["main", "diverging", "both"])
+def test_the_full_model_accepts_the_main_and_the_diverging_route(route):
+    assert check_full_options(route, "facing", None, 1)[0] == ("facing",)
+
+
 def test_the_full_model_accepts_trailing_and_seeds_of_a_spectrum():
     directions, irr, seeds = check_full_options("main", "both", "german_low", 3)
     assert directions == ("facing", "trailing") and irr.is_random and seeds == [1, 2, 3]
 
 
-@pytest.mark.parametrize("argv, option", [(["--route", "diverging"], "--route"),
-                                          (["--evaluation", "x.toml"], "--evaluation"),
+@pytest.mark.parametrize("argv, option", [(["--route", "sideways"], "--route"),
+                                          (["--rank-by", "no_such_metric"], "--rank-by"),
+                                          (["--route", "diverging", "--diverging-speed", "0"], "--diverging-speed"),
                                           (["--seeds", "2"], "--seeds")])
 def test_the_cli_refuses_what_the_full_model_cannot_run_with_exit_2_before_any_work(tmp_path, argv, option):
     res = cli("original", "--model", "full", *argv, "--out", str(tmp_path / "run"))

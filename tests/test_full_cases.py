@@ -83,7 +83,7 @@ def test_runs_resume_by_content_and_seeds_are_summarised_per_design(tmp_path, pl
     first = confirm_full([], out_dir=out, **kw)
     assert list(first["cases"]) == ["uniform_s1", "uniform_s2"] and first["reused"] == []
     values = [first["cases"][n]["panels"]["all"]["wheel_force_max_kN"] for n in ("uniform_s1", "uniform_s2")]
-    st = first["designs"]["uniform"]["panels"]["all"]["wheel_force_max_kN"]
+    st = first["maxima"]["uniform"]["panels"]["all"]["wheel_force_max_kN"]
     assert st["n"] == 2 and st["mean"] == pytest.approx(np.mean(values), rel=1e-12)
     assert st["std"] == pytest.approx(np.std(values, ddof=1), rel=1e-12) and st["std"] > 0
     # an interrupted run: the summary holds one finished run; the re-run computes only the other

@@ -1,7 +1,8 @@
 """Which rails a wheel touches along a route: the contact segments of each side (one rail, or a rail pair of
-the switch / crossing contact tables) and which route side runs under each vehicle side.
+the switch / crossing contact tables), which route side runs under each vehicle side, and the route's
+curvature in plan (route_curvature: the diverging route's lead curve, for the full model's curve terms).
 
-Units: m.
+Units: m, 1/m.
 """
 from __future__ import annotations
 
@@ -126,3 +127,107 @@ def vehicle_sides(layout: Layout, route: str) -> dict[str, str]:
     if set(out) != {"left", "right"}:
         raise InputError(f"route {route}: its two rails are on the same side of the centreline")
     return out
+
+
+def section_paths(paths: dict[str, tuple[ContactSegment, ...]], route: str) -> dict[str, tuple[ContactSegment, ...]]:
+    """The contact paths with each rail pair named by its control sections in data/profiles (the full model's
+    tables): the main route's pairs as they are ('switch', 'crossing'), another route's as '<pair>_<route>'
+    ('switch_diverging': the curved switch rail and its straight stock rail; 'crossing_diverging': the
+    diverging side of the crossing, wing and point rail; their sections, assumption FC4)."""
+    if route == "main":
+        return dict(paths)
+    return {side: tuple(replace(seg, pair=f"{seg.pair}_{route}") if seg.pair else seg for seg in segs)
+            for side, segs in paths.items()}
+
+
+CURVED_MIN_PER_M = 5e-5  # 1/m: a route's stretch is curved where its smoothed curvature exceeds this (R < 20 km)
+CURVATURE_SMOOTHING = 5  # seats in the running mean that picks the curved stretches out of the seats' rounding
+
+
+@dataclass(frozen=True, eq=False)
+class RouteCurvature:
+    """A route's plan curvature, piecewise constant: kappa[i] (1/m, > 0 curving toward the layout's +y, the
+    left) over x_from[i] <= x < x_to[i] (m), 0 elsewhere (straight)."""
+
+    x_from: np.ndarray
+    x_to: np.ndarray
+    kappa: np.ndarray
+
+    @property
+    def straight(self) -> bool:
+        return len(self.kappa) == 0
+
+    def at(self, x) -> np.ndarray:
+        """Curvature (1/m) at x (m)."""
+        x = np.asarray(x, float)
+        out = np.zeros_like(x)
+        for a, b, k in zip(self.x_from, self.x_to, self.kappa, strict=True):
+            out = np.where((x >= a) & (x < b), k, out)
+        return out
+
+    def integrals(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """(theta, Y) at x (m): the heading change int kappa dx (rad) and its integral int theta dx (m) from
+        x = -inf, exact for the piecewise-constant curvature (small angles)."""
+        x = np.asarray(x, float)
+        theta, Y = np.zeros_like(x), np.zeros_like(x)
+        for a, b, k in zip(self.x_from, self.x_to, self.kappa, strict=True):
+            inside = np.clip(x, a, b) - a  # m of this stretch behind x
+            theta += k * inside
+            Y += k * (0.5 * inside ** 2 + inside * np.maximum(x - b, 0.0))
+        return theta, Y
+
+
+def _seat_line(layout: Layout, route: str, side: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(x, y) (m) of the seats of each rail along one side of a route, within its segment."""
+    out = []
+    for seg in getattr(layout.routes[route], side):
+        rail = layout.rail(seg.rail)
+        x = np.array([layout.sleeper_x[s] for s in rail.seat_sleepers])
+        y = np.array(rail.seat_y)
+        on = (x >= seg.x_from - 1e-9) & (x <= seg.x_to + 1e-9)
+        if on.sum() >= 3:
+            out.append((x[on], y[on]))
+    return out
+
+
+def _seat_curvature(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Curvature (1/m) at the interior points of a polyline y(x) (m): second divided differences."""
+    h1, h2 = np.diff(x)[:-1], np.diff(x)[1:]
+    return 2.0 * ((y[2:] - y[1:-1]) / h2 - (y[1:-1] - y[:-2]) / h1) / (h1 + h2)
+
+
+def _half_crossing(xs: np.ndarray, u: np.ndarray, a: int, b: int) -> tuple[float, float]:
+    """(lo, hi) (m): where u (> 0 inside the stretch a..b-1 of seats xs) first rises to and last falls from
+    half its median, interpolated linearly between seats."""
+    half = 0.5 * float(np.median(u[a:b]))
+    i = a + int(np.argmax(u[a:b] >= half))
+    j = b - 1 - int(np.argmax(u[a:b][::-1] >= half))
+    lo = xs[i] if i == 0 else float(np.interp(half, [u[i - 1], u[i]], [xs[i - 1], xs[i]]))
+    hi = xs[j] if j == len(u) - 1 else float(np.interp(half, [u[j + 1], u[j]], [xs[j + 1], xs[j]]))
+    return lo, hi
+
+
+def route_curvature(layout: Layout, route: str) -> RouteCurvature:
+    """The plan curvature of a route from the layout's rail seats (assumption FC3): along the route's stock
+    side (one rail over the whole of each of cn18's routes, parallel to the route's centreline), the seats'
+    second differences smoothed by a running mean over CURVATURE_SMOOTHING seats; where that exceeds
+    CURVED_MIN_PER_M in size the route is curved, from and to where the smoothed curvature crosses half its
+    median, at the constant curvature that gives the polyline's heading change across the stretch (the layout's
+    step at a curve's ends stays a step; a transition curve in a layout would be replaced by a step at its
+    middle). The seats' 0.01 mm rounding gives about 2e-5 1/m of noise per seat, 40 times below the threshold."""
+    x_from, x_to, kappa = [], [], []
+    for x, y in _seat_line(layout, route, "stock"):
+        k = _seat_curvature(x, y)  # at x[1:-1]
+        ks = np.convolve(k, np.ones(min(CURVATURE_SMOOTHING, len(k))) / min(CURVATURE_SMOOTHING, len(k)), "same")
+        sign = np.where(np.abs(ks) > CURVED_MIN_PER_M, np.sign(ks), 0.0)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0.0], sign, [0.0]])))
+        heading = np.arctan(np.diff(y) / np.diff(x))  # per bay
+        for a, b in pairwise(edges):
+            if sign[a] == 0.0 or np.any(sign[a:b] != sign[a]):
+                continue
+            lo, hi = _half_crossing(x[1:-1], sign[a] * ks, a, b)
+            turn = heading[min(b + 2, len(heading) - 1)] - heading[max(a - 2, 0)]
+            x_from.append(lo)
+            x_to.append(hi)
+            kappa.append(float(turn / (hi - lo)))
+    return RouteCurvature(np.array(x_from), np.array(x_to), np.array(kappa))

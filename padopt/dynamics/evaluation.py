@@ -416,11 +416,16 @@ def evaluate(r: SimulationResult, ranges: dict[str, tuple[float, float]],
         e = {**right[panel], **left[panel], **body[panel]}
         if not e:
             continue
-        static_kN = float(r.P0.mean() / 1e3)
-        e["over_limit"] = [lim.metric for lim in settings.limits
-                           if e.get(lim.metric) is not None and e[lim.metric] > lim.value_for(static_kN)]
+        e["over_limit"] = limits_exceeded(e, settings, float(r.P0.mean() / 1e3))
         out[panel] = e
     return out
+
+
+def limits_exceeded(metrics: dict, settings: EvaluationSettings, static_kN: float) -> list[str]:
+    """The metrics of one panel's evaluation above their limit in settings.limits (static_kN: the static
+    wheel load, kN, for the limits given above it)."""
+    return [lim.metric for lim in settings.limits
+            if metrics.get(lim.metric) is not None and metrics[lim.metric] > lim.value_for(static_kN)]
 
 
 # ----------------------------------------------------------------------------------------------------------

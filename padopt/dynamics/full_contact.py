@@ -42,6 +42,7 @@ __all__ = [
     "OUT_RADIUS",
     "OUT_YC",
     "OUT_YRAIL",
+    "RAIL_CURVATURE",
     "ContactParameters",
     "TableSet",
     "build_table_set",
@@ -61,6 +62,7 @@ NORMAL_LAWS = ("hertz", "semi_hertz")
 OUT_Q, OUT_FY, OUT_YC, OUT_N, OUT_ANGLE, OUT_RADIUS, OUT_YRAIL, OUT_FX, OUT_FYC = range(9)
 N_SLOT_OUT = 9
 SLOTS = 4  # per wheelset: (left main, left second, right main, right second)
+RAIL_CURVATURE = 4  # the column of a slot's rail motion that holds the track's plan curvature (1/m), optional
 
 
 @dataclass(frozen=True)
@@ -201,7 +203,10 @@ def wheelset_forces(data, grid, ht, prm, st, ta, tb, tt, rail, gen, out):
     """Wheel-rail forces of one wheelset. st: (y, z, phi, psi, y', z', phi', psi') of the wheelset (vehicle
     frame; m, rad, m/s, rad/s); per slot k (left main, left second, right main, right second): tables ta[k],
     tb[k] blended by tt[k], rail[k] = (lateral, vertical displacement, their rates) of the rail at the contact
-    (vehicle frame; m, m/s). prm: (V, r_roll, mu, G, nu, normal law (0 Hertz, 1 semi-Hertz), B_min, n_x, n_y).
+    (vehicle frame; m, m/s) and, if rail has a fifth column, the track's plan curvature there (1/m, > 0
+    curving toward the vehicle's right; 0 without): the wheelset's y and psi are relative to the track, so
+    its yaw rate over the rails is psi' + V kappa, which enters the longitudinal creepage (-kappa Y_c: the
+    rolling-radius difference b0 / R a curve needs) and the spin (+kappa cos(angle)). prm: (V, r_roll, mu, G, nu, normal law (0 Hertz, 1 semi-Hertz), B_min, n_x, n_y).
     Fills gen (4,): generalised forces on (lateral, bounce, roll, yaw) (N, N m); out (4, N_SLOT_OUT): per slot
     vertical force Q on the rail (N, compression > 0), lateral force on the wheel F_y (N), contact position
     from the wheelset centre Y_c (m), N, contact angle, rolling radius, y on the rail, creep Fx, Fy."""
@@ -216,10 +221,11 @@ def wheelset_forces(data, grid, ht, prm, st, ta, tb, tt, rail, gen, out):
         if not _lookup(data, grid, ta[k], tb[k], tt[k], st[0] - rail[k, 0], -st[2], geo):
             continue
         r, yc = geo[Q_R], geo[Q_LAT] - (st[0] - rail[k, 0])
-        vel[0] = prm[0] * (1.0 - r / prm[1]) - st[7] * yc
+        yaw_rate = st[7] + prm[0] * (rail[k, RAIL_CURVATURE] if rail.shape[1] > RAIL_CURVATURE else 0.0)
+        vel[0] = prm[0] * (1.0 - r / prm[1]) - yaw_rate * yc
         vel[1] = st[4] - rail[k, 2] - r * st[6] - prm[0] * st[3]
         vel[2] = st[5] - rail[k, 3] + st[6] * yc
-        vel[3] = st[7]
+        vel[3] = yaw_rate
         N, fx, fy, mz = _normal_and_creep(geo, side, st[1] - rail[k, 1], vel, prm, ht)
         if N == 0.0:
             continue

@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from padopt.dynamics.full_contact import N_SLOT_OUT, OUT_FY, OUT_Q, OUT_YRAIL, wheelset_forces
+from padopt.dynamics.full_contact import N_SLOT_OUT, OUT_FY, OUT_Q, OUT_YRAIL, RAIL_CURVATURE, wheelset_forces
 
 __all__ = [
     "RAIL_AXIS_FROM_GAUGE_M",
@@ -24,6 +24,7 @@ __all__ = [
     "StepSystem",
     "contact_forces",
     "march_rigid",
+    "march_rigid_curved",
     "march_rigid_loaded",
     "maxwell_coefficients",
     "solve_step",
@@ -59,7 +60,8 @@ class StepSystem(NamedTuple):
     the Maxwell elements' deflection rows R_m (n_m, 31), their step coefficients (2, n_m) = (kappa (N/m),
     beta) of f_new = beta f + kappa (d_new - d) (maxwell_coefficients), their state (2, n_m) = (force f (N),
     deflection d (m)) at the start of the step (mutable: vehicle_start, vehicle_advance); the bump stops'
-    rows (n_b, 31) and (2, n_b) = (clearance (m), stiffness (N/m))."""
+    rows (n_b, 31) and (3, n_b) = (clearance (m), stiffness (N/m), deflection offset (m): 0 on straight track,
+    the neutral deflection on a curve, mutable))."""
 
     mass: np.ndarray
     damping: np.ndarray
@@ -105,7 +107,8 @@ def step_system(car, nm, contact_tangent: np.ndarray, tables, hertz: np.ndarray,
     p = car.parameters
     stop_rows = car.bump_stop_rows() if sus.bump_stops else np.zeros((0, M.shape[0]))
     stop_prm = np.array([[p.lateral_bump_stop_clearance_m] * len(stop_rows),
-                         [p.lateral_bump_stop_stiffness_N_per_m] * len(stop_rows)]).reshape(2, -1)
+                         [p.lateral_bump_stop_stiffness_N_per_m] * len(stop_rows),
+                         [0.0] * len(stop_rows)]).reshape(3, -1)
     ws = np.array([[d[m] for m in ("lateral", "bounce", "roll", "yaw")] for d in car.wheelset_dofs().values()],
                   np.int64)
     return StepSystem(M, C, A, np.linalg.inv(A + contact_tangent), car.gravity_force(), ws, tables.data,
@@ -118,7 +121,7 @@ def without_elements(sy: StepSystem) -> StepSystem:
     damping, effective and tangent_inverse to match)."""
     n = sy.mass.shape[0]
     return sy._replace(stiffness=np.zeros((n, n)), maxwell_rows=np.zeros((0, n)), maxwell_coef=np.zeros((2, 0)),
-                       maxwell_state=np.zeros((2, 0)), stop_rows=np.zeros((0, n)), stop_prm=np.zeros((2, 0)))
+                       maxwell_state=np.zeros((2, 0)), stop_rows=np.zeros((0, n)), stop_prm=np.zeros((3, 0)))
 
 
 @njit(cache=True)
@@ -142,10 +145,12 @@ def maxwell_advance(sy, q_new):
 
 @njit(cache=True)
 def stop_forces(sy, q, s, k):
-    """The bump stops' forces s (n_b,) (N, along their deflection d = rows q: k (|d| - clearance) sign(d)
-    beyond the clearance, else 0; the generalised force on the car is -rows^T s) and tangents k (N/m)."""
+    """The bump stops' forces s (n_b,) (N, along their deflection d = rows q - offset: k (|d| - clearance)
+    sign(d) beyond the clearance, else 0; the generalised force on the car is -rows^T s) and tangents k (N/m).
+    The offset (stop_prm[2], m; 0 on straight track) is the deflection rows q0 of the car's neutral position
+    on a curve (full_model.curve_terms)."""
     for e in range(sy.stop_rows.shape[0]):
-        d = sy.stop_rows[e] @ q
+        d = sy.stop_rows[e] @ q - sy.stop_prm[2, e]
         excess = abs(d) - sy.stop_prm[0, e]
         if excess > 0.0:
             k[e] = sy.stop_prm[1, e]
@@ -321,14 +326,24 @@ def newmark_update(a0, a2, dt, x, xd, xdd, x_new):
 
 @njit(cache=True)
 def march_rigid_loaded(sy, nmc, q_start, qd_start, ta, tb, tt, tol, load, rec_q, rec_qdd, rec_out, iters):
+    """march_rigid_curved on straight track (no curvature under the slots)."""
+    march_rigid_curved(sy, nmc, q_start, qd_start, ta, tb, tt, tol, load, np.zeros(ta.shape[1]), rec_q, rec_qdd,
+                       rec_out, iters)
+
+
+@njit(cache=True)
+def march_rigid_curved(sy, nmc, q_start, qd_start, ta, tb, tt, tol, load, curvature, rec_q, rec_qdd, rec_out,
+                       iters):
     """Rigid track: steps 1..n-1 from (q_start, qd_start) with the Maxwell elements at rest; ta, tb, tt
     (n, 16) per step; nmc = (a0, a1, a2, dt); load (m, 31): external generalised forces (N, N m) per step
-    beyond gravity (the last row repeated beyond m). Fills rec_q, rec_qdd (n, 31), rec_out
-    (n, 16, N_SLOT_OUT), iters (n,)."""
+    beyond gravity (the last row repeated beyond m); curvature (16,): the track's constant plan curvature
+    under each slot (1/m, full_contact.RAIL_CURVATURE; with a curve's load from full_model.curve_terms).
+    Fills rec_q, rec_qdd (n, 31), rec_out (n, 16, N_SLOT_OUT), iters (n,)."""
     a0, a1, a2, dt = nmc[0], nmc[1], nmc[2], nmc[3]
     n, ns = ta.shape
     q, qd, qdd = q_start.copy(), qd_start.copy(), np.zeros(q_start.shape[0])
-    rail = np.zeros((ns, 4))
+    rail = np.zeros((ns, RAIL_CURVATURE + 1))
+    rail[:, RAIL_CURVATURE] = curvature
     zero_z, zero_G, zero_lat = np.zeros(ns), np.zeros((ns, ns)), np.zeros((4, ns))
     Q = np.zeros(q.shape[0])
     out = np.zeros((ns, N_SLOT_OUT))

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -18,12 +18,14 @@ import numpy as np
 from padopt.dynamics import full_lateral, full_track
 from padopt.dynamics.cases import Case, case_track, design_case
 from padopt.dynamics.contact_geometry import QUANTITIES
-from padopt.dynamics.coupled import prepare
+from padopt.dynamics.contact_path import RouteCurvature, route_curvature, section_paths
+from padopt.dynamics.coupled import DIRECTIONS, prepare, running_sides
 from padopt.dynamics.full_contact import (
     N_SLOT_OUT,
     OUT_FY,
     OUT_Q,
     OUT_YC,
+    RAIL_CURVATURE,
     ContactParameters,
     TableSet,
     build_table_set,
@@ -35,7 +37,9 @@ from padopt.dynamics.full_contact import (
 from padopt.dynamics.full_march import (
     LoopSuspension,
     StepSystem,
-    march_rigid,
+    contact_forces,
+    march_rigid_curved,
+    newton_step,
     static_solve,
     step_system,
     without_elements,
@@ -44,17 +48,22 @@ from padopt.dynamics.integrator import Newmark
 from padopt.dynamics.irregularity import RailProfile
 from padopt.dynamics.march import newmark_coefficients
 from padopt.dynamics.track_lateral import lateral_track
-from padopt.dynamics.vehicle_full import FullVehicle, linear_creep, load_full_vehicle
+from padopt.dynamics.vehicle_full import FULL_DOF_NAMES, FullVehicle, linear_creep, load_full_vehicle
 from padopt.layout.load import load_layout
 
 __all__ = [
+    "CurveTerms",
     "FullResult",
     "FullSetup",
+    "body_positions",
+    "curve_terms",
     "free_wheelsets",
     "full_setup",
+    "neutral_position",
     "panel_summary",
     "plain_tables",
     "rigid_plain_schedule",
+    "route_curve_terms",
     "run_full_case",
     "run_rigid",
     "static_rigid",
@@ -141,17 +150,180 @@ def rigid_plain_schedule(n: int, tables: TableSet) -> tuple[np.ndarray, np.ndarr
     return ta, ta.copy(), np.zeros((n, 16))
 
 
-def static_rigid(setup: FullSetup, ta, tb, tt, rail=None) -> tuple[np.ndarray, np.ndarray]:
-    """(q (31,), slot outputs (16, N_SLOT_OUT)) of the car at rest on its rails (rail (16, 4): the rails'
-    displacement under each slot; default rigid and at rest)."""
+def static_rigid(setup: FullSetup, ta, tb, tt, rail=None, load=None, neutral=None) -> tuple[np.ndarray, np.ndarray]:
+    """(q (31,), slot outputs (16, N_SLOT_OUT)) of the car at rest on its rails (rail (16, 4) or (16, 5): the
+    rails' displacement under each slot and the curvature there; default rigid, at rest, straight). On a
+    curve (a curvature in rail, load (31,) and neutral (31,) of its CurveTerms at this step: the generalised
+    force beyond gravity, N, N m, and the neutral position q0) it is the car's quasi-static curving at the
+    setup's speed, the creep forces of the rolling wheelsets holding it (_curving_solve)."""
     car = setup.car
     q0, _ = car.static_equilibrium()
     g = setup.tables.data[0, 0, setup.tables.data.shape[2] // 2, setup.tables.data.shape[3] // 2]
     bounce = np.array([n.endswith("_bounce") for n in car.dof_names], float)
     q0 = q0 + (g + 1e-4) * bounce
     rail = np.zeros((16, 4)) if rail is None else np.asarray(rail, float)
-    return static_solve(setup.system, setup.stiffness, setup.static_tangent_inverse, q0, ta, tb, tt,
-                        rail, 1e-14)
+    curved = rail.shape[1] > RAIL_CURVATURE and np.any(rail[:, RAIL_CURVATURE] != 0.0)
+    straight = rail.copy()
+    if curved:
+        straight[:, RAIL_CURVATURE] = 0.0
+    sy = setup.system if load is None or curved else setup.system._replace(gravity=setup.system.gravity + load)
+    q, out = static_solve(sy, setup.stiffness, setup.static_tangent_inverse, q0, ta, tb, tt, straight, 1e-14)
+    if curved:
+        sy = setup.system._replace(gravity=setup.system.gravity + (0.0 if load is None else load))
+        q, out = _curving_solve(sy, setup.stiffness, _curving_guess(car, q, neutral), ta, tb, tt, rail)
+    return q, out
+
+
+def _curving_guess(car: FullVehicle, q: np.ndarray, neutral) -> np.ndarray:
+    """The start of the curving solve: q with the wheelsets and bogies centred and radial on the track and the
+    car body on the chord of its bogies (its lateral and yaw the bogies' neutral values' mean, negated)."""
+    q = q.copy()
+    if neutral is None:
+        return q
+    lat, yaw = _body_dofs(car, "lateral"), _body_dofs(car, "yaw")
+    q[lat[1:]], q[yaw[1:]] = 0.0, 0.0
+    q[lat[0]] = neutral[lat[0]] - neutral[lat[1:3]].mean()
+    q[yaw[0]] = neutral[yaw[0]] - neutral[yaw[1:3]].mean()
+    return q
+
+
+CURVING_STEP = 5e-4  # m or rad: the largest change of a lateral or yaw DOF in one step of _curving_solve
+CURVING_ITERATIONS = 400
+
+
+def _curving_solve(sy: StepSystem, stiffness: np.ndarray, q, ta, tb, tt, rail) -> tuple[np.ndarray, np.ndarray]:
+    """The quasi-static curving from q: Newton on the full tangent (_static_jacobian, updated every step; the
+    straight solve's constant tangent holds lateral and yaw by the creep's a1-scaled terms and barely moves
+    them), each step scaled so that no wheelset's lateral or yaw DOF moves by more than CURVING_STEP (the
+    rolling-radius difference grows steeply toward the flange); to 1e-13 m (rad). RuntimeError if it does
+    not converge."""
+    n = len(q)
+    lat_yaw = np.array([i for i, name in enumerate(FULL_DOF_NAMES)
+                        if name.startswith("wheelset") and name.endswith(("_lateral", "_yaw"))])
+    Q, out, qd = np.zeros(n), np.zeros((16, N_SLOT_OUT)), np.zeros(n)
+    q = q.copy()
+    for _ in range(CURVING_ITERATIONS):
+        contact_forces(sy, q, qd, ta, tb, tt, rail, Q, out)
+        inv = np.linalg.inv(_static_jacobian(sy, stiffness, q, ta, tb, tt, rail))
+        dq = newton_step(sy, inv, q, stiffness @ q - sy.gravity - Q)
+        big = np.abs(dq[lat_yaw]).max()
+        q -= dq * min(1.0, CURVING_STEP / big) if big > 0.0 else dq
+        if np.abs(dq).max() < 1e-13:
+            contact_forces(sy, q, qd, ta, tb, tt, rail, Q, out)
+            return q, out.copy()
+    raise RuntimeError("the quasi-static curving did not converge")
+
+
+def _static_jacobian(sy: StepSystem, stiffness: np.ndarray, q, ta, tb, tt, rail, h: float = 1e-8) -> np.ndarray:
+    """K - dQ/dq (31, 31) at q at rest (Q the contact forces at the system's speed, central differences of
+    step h, m or rad); a DOF that nothing holds (free wheelsets' bodies) gets 1 on its diagonal."""
+    n = len(q)
+    J = np.array(stiffness, float)
+    Q, out, qd = np.zeros(n), np.zeros((16, N_SLOT_OUT)), np.zeros(n)
+    for j in range(n):
+        col = []
+        for sign in (1.0, -1.0):
+            qq = q.copy()
+            qq[j] += sign * h
+            contact_forces(sy, qq, qd, ta, tb, tt, rail, Q, out)
+            col.append(Q.copy())
+        J[:, j] -= (col[0] - col[1]) / (2.0 * h)
+    free = ~np.any(J != 0.0, axis=0)
+    J[free, free] = 1.0
+    return J
+
+
+# --------------------------------------------------------------------------------------------------------
+# A curve: the quasi-static terms of the track's plan curvature (docs/full_dynamics.md, "The diverging route")
+# --------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class CurveTerms:
+    """A curve's terms per step (n steps): load (n, 31), the generalised force beyond gravity (N, N m) of the
+    step's equation: the centrifugal force on every body and the suspension's reaction to the neutral
+    position, (K + K_m) q0 + C q0' (K_m the Maxwell elements' step stiffness); static_load (31,), the same at
+    rest at step 0 (centrifugal + K q0); neutral (n, 31), q0: the car's bodies on the straight line tangent to
+    the track at the car body (no element deflected) in the track-following DOFs, y = -offset of the track
+    from that tangent, psi = -the track's heading change; stop_offset (n, n_b), the bump stops' deflection
+    rows q0; slot_curvature (n, 16), the curvature under each slot (1/m, vehicle frame: > 0 curving to the
+    right)."""
+
+    load: np.ndarray
+    static_load: np.ndarray
+    neutral: np.ndarray
+    stop_offset: np.ndarray
+    slot_curvature: np.ndarray
+
+
+def body_positions(wheel_x: np.ndarray) -> np.ndarray:
+    """x (m) of the seven bodies (n, 7; car body, bogies 1-2, wheelsets 1-4) from the wheels' x (n, 8) of the
+    schedule: a wheelset at its wheels, a bogie midway between its wheelsets, the car body between its bogies."""
+    ws = np.asarray(wheel_x, float)[:, 0::2]
+    bogies = np.stack([0.5 * (ws[:, 0] + ws[:, 1]), 0.5 * (ws[:, 2] + ws[:, 3])], axis=1)
+    return np.column_stack([bogies.mean(axis=1), bogies, ws])
+
+
+def _body_dofs(car: FullVehicle, motion: str) -> np.ndarray:
+    return np.array([car.dof_names.index(f"{b.name}_{motion}") for b in car.bodies], np.int64)
+
+
+def neutral_position(car: FullVehicle, curve: RouteCurvature, x_bodies: np.ndarray, side_sign: float = 1.0,
+                     direction_sign: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """(q0 (n, 31), kappa (n, 7)): the car's neutral position on the track of plan curvature `curve` (layout
+    frame, 1/m) with its bodies at x_bodies (n, 7) (m), and each body's curvature in the vehicle frame (1/m,
+    > 0 curving to the right). side_sign: +1 if the vehicle's right wheels run on the rail of larger layout y
+    (then the vehicle's right is the layout's +y), else -1; direction_sign: +1 running +x, -1 running -x.
+    With theta, Y the curvature's integrals (contact_path.RouteCurvature.integrals) the track lies
+    side_sign (Y_i - Y_c - theta_c (x_i - x_c)) to the right of the tangent at the car body (c), and has turned
+    by direction_sign side_sign (theta_i - theta_c) to the right: q0 is minus both (small angles)."""
+    theta, Y = curve.integrals(x_bodies)
+    dx = x_bodies - x_bodies[:, :1]
+    q0 = np.zeros((len(x_bodies), len(car.dof_names)))
+    q0[:, _body_dofs(car, "lateral")] = -side_sign * (Y - Y[:, :1] - theta[:, :1] * dx)
+    q0[:, _body_dofs(car, "yaw")] = -direction_sign * side_sign * (theta - theta[:, :1])
+    return q0, side_sign * curve.at(x_bodies)
+
+
+def curve_terms(car: FullVehicle, system: StepSystem, q0: np.ndarray, kappa: np.ndarray, slot_curvature,
+                speed_m_s: float, dt: float) -> CurveTerms:
+    """The curve's terms (CurveTerms) of the car's step system at speed_m_s (m/s), step dt (s), for the
+    neutral position q0 (n, 31) and the bodies' curvature kappa (n, 7) (neutral_position): the centrifugal
+    force -V^2 kappa F_g / g on the lateral DOF of every body that gravity F_g loads (the system's gravity,
+    so free wheelsets carry their axle load's), no cant. Each suspension element's deflection on the curve
+    is R (q - q0) (R its straight-track row): the constant part K q0 goes to the right-hand side, and with
+    the Maxwell elements' state kept relative to q0 (full_track.march_flexible) so does K_m q0 + C q0'."""
+    n = len(q0)
+    g = car.parameters.gravity_m_per_s2
+    load = np.zeros_like(q0)
+    weight = system.gravity[_body_dofs(car, "bounce")]
+    load[:, _body_dofs(car, "lateral")] = -speed_m_s ** 2 * kappa * weight / g
+    static = load[0] + system.stiffness @ q0[0]
+    rows, coef = system.maxwell_rows, system.maxwell_coef
+    k_total = system.stiffness + rows.T @ (coef[0][:, None] * rows)
+    rate = np.gradient(q0, dt, axis=0) if n > 2 else np.zeros_like(q0)
+    load = load + q0 @ k_total.T + rate @ system.damping.T
+    return CurveTerms(load, static, q0, q0 @ system.stop_rows.T, np.asarray(slot_curvature, float))
+
+
+def _right_side_sign(layout, route: str) -> float:
+    """+1 if the rail under the vehicle's right wheels (coupled.running_sides) lies at the larger layout y."""
+    sides, x = running_sides(layout, route), layout.turnout_front
+    y = {v: float(layout.rail(layout.routes[route].rail_at(sides[v], x)).y_at(x, layout.sleeper_x))
+         for v in ("left", "right")}
+    return 1.0 if y["right"] > y["left"] else -1.0
+
+
+def route_curve_terms(car: FullVehicle, system: StepSystem, layout, route: str, wheel_x: np.ndarray,
+                      speed_m_s: float, dt: float, direction: str = "facing") -> CurveTerms | None:
+    """The curve terms of a run along `route` of `layout` with the wheels at wheel_x (n, 8) (m), its plan
+    curvature from the layout's rails (contact_path.route_curvature, assumption FC3); None on a straight
+    route (then the model is the straight-track model exactly)."""
+    curve = route_curvature(layout, route)
+    if curve.straight:
+        return None
+    side = _right_side_sign(layout, route)
+    q0, kappa = neutral_position(car, curve, body_positions(wheel_x), side, DIRECTIONS[direction])
+    slots = side * curve.at(np.repeat(np.asarray(wheel_x, float), 2, axis=1))
+    return curve_terms(car, system, q0, kappa, slots, speed_m_s, dt)
 
 
 @dataclass(frozen=True, eq=False)
@@ -193,14 +365,27 @@ def wheel_outputs(r: FullResult) -> dict[str, np.ndarray]:
 
 
 def run_rigid(speed_m_s: float, distance_m: float, dt: float = 1e-4, *, lateral_m: float = 0.0,
-              wheelsets: tuple = (0, 1, 2, 3), setup: FullSetup | None = None, start=None) -> FullResult:
+              wheelsets: tuple = (0, 1, 2, 3), setup: FullSetup | None = None, start=None,
+              curvature_per_m: float = 0.0) -> FullResult:
     """The car on rigid plain track from its static equilibrium, the given wheelsets (0-3) shifted laterally
-    by lateral_m (m) at the start (the rest of the car as at rest); start: (q, qd) to use instead."""
+    by lateral_m (m) at the start (the rest of the car as at rest); start: (q, qd) to use instead.
+    curvature_per_m: a curve of constant plan curvature (1/m, > 0 curving to the right; no cant): the start
+    is the car's quasi-static curving (static_rigid with the curve's load) and the march carries the curve's
+    constant terms (curve_terms; with q0 constant the Maxwell elements need no offset)."""
     st = setup or full_setup(speed_m_s, dt)
     n = math.ceil(distance_m / (speed_m_s * dt)) + 1
     ta, tb, tt = rigid_plain_schedule(n, st.tables)
+    load, rail, neutral = np.zeros((1, 31)), np.zeros((16, RAIL_CURVATURE + 1)), None
+    if curvature_per_m != 0.0:
+        x = np.array([[b.x_m for b in st.car.bodies]])
+        span = RouteCurvature(np.array([x.min() - 1.0]), np.array([x.max() + 1.0]), np.array([curvature_per_m]))
+        q0, kappa = neutral_position(st.car, span, x)
+        ct = curve_terms(st.car, st.system, q0, kappa, np.full((1, 16), curvature_per_m), speed_m_s, dt)
+        st = replace(st, system=st.system._replace(stop_prm=st.system.stop_prm.copy()))
+        st.system.stop_prm[2] = ct.stop_offset[0]
+        load, rail[:, RAIL_CURVATURE], neutral = ct.static_load[None, :], curvature_per_m, q0[0]
     if start is None:
-        q, _ = static_rigid(st, ta[0], tb[0], tt[0])
+        q, _ = static_rigid(st, ta[0], tb[0], tt[0], rail, load[0], neutral)
         for w in wheelsets:
             q[st.system.ws_dofs[w, 0]] += lateral_m
         qd = np.zeros(31)
@@ -209,8 +394,8 @@ def run_rigid(speed_m_s: float, distance_m: float, dt: float = 1e-4, *, lateral_
     rec_q, rec_qdd = np.zeros((n, 31)), np.zeros((n, 31))
     rec_out, iters = np.zeros((n, 16, N_SLOT_OUT)), np.zeros(n, np.int64)
     nm = Newmark(dt)
-    march_rigid(st.system, np.array([nm.a0, nm.a1, nm.a2, dt]), q, qd, ta, tb, tt, TOL_M, rec_q, rec_qdd,
-                rec_out, iters)
+    march_rigid_curved(st.system, np.array([nm.a0, nm.a1, nm.a2, dt]), q, qd, ta, tb, tt, TOL_M, load,
+                       rail[:, RAIL_CURVATURE].copy(), rec_q, rec_qdd, rec_out, iters)
     t = dt * np.arange(n)
     return FullResult(t, speed_m_s * t, rec_q, rec_qdd, rec_out, np.zeros((n, 16)), iters,
                       st.car.total_weight_N() / 8.0)
@@ -264,11 +449,12 @@ def _flexible_parts(layout, design, speed_kmh: float, route: str, dt: float, lea
                        route=route)
     timing["track_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    pairs = tuple(sorted({seg.pair for p in model.paths.values() for seg in p if seg.pair}))
+    paths = section_paths(model.paths, route)
+    pairs = tuple(sorted({seg.pair for p in paths.values() for seg in p if seg.pair}))
     tables = plain_tables(pairs)
     timing["contact_tables_s"] = time.perf_counter() - t0
     sched = model.schedule
-    tabs = full_track.slot_tables(model.paths, sched.wheel_x, sched.rail, tables)
+    tabs = full_track.slot_tables(paths, sched.wheel_x, sched.rail, tables)
     lat_pts = full_track.lateral_slot_points(lt, track.layout, sched.rail, sched.wheel_x)
     return model, lt, tables, tabs, lat_pts, timing
 
@@ -277,7 +463,7 @@ def run_full_case(layout="cn18", design="original", speed_kmh: float = 250.0, ro
                   dt: float = 1e-4, lead_start_m: float | None = None,
                   lead_end_m: float | None = None, lateral_flexible: bool = True, direction: str = "facing",
                   irregularity: RailProfile | None = None, suspension: LoopSuspension | None = None,
-                  contact: ContactParameters | None = None) -> FullResult:
+                  contact: ContactParameters | None = None, curvature: bool = True) -> FullResult:
     """One run of the full model: the 31-DOF car at speed_kmh (km/h) over the flexible track of `layout` (a
     Layout or name) under `design` (a design name, file, 'original', or a cases.Case such as Case('uniform')),
     with the vertical model's default span of the leading wheelset (track_dynamics.toml) unless given (m,
@@ -289,11 +475,19 @@ def run_full_case(layout="cn18", design="original", speed_kmh: float = 250.0, ro
     positive down; None: smooth), under the wheels exactly as the vertical model (schedule.irregularity),
     entering each contact's vertical gap and, by its rate, the vertical relative velocity (assumption FC1:
     no lateral alignment). suspension, contact: the car's loop elements and the contact settings
-    (full_setup; defaults: Maxwell yaw dampers and bump stops, Hertz)."""
+    (full_setup; defaults: Maxwell yaw dampers and bump stops, Hertz). route: 'main' or 'diverging' (its rail
+    pairs on the sections 'switch_diverging', 'crossing_diverging' of data/profiles, FC4); curvature: the
+    route's plan curvature from the layout (route_curve_terms, FC3: on cn18's diverging route the lead curve,
+    R about 1100 m, no cant) with its quasi-static terms; False (or a straight route): straight track."""
     lay = load_layout(layout) if isinstance(layout, str) else layout
     model, lt, tables, tabs, lat_pts, timing = _flexible_parts(lay, design, speed_kmh, route, dt,
                                                                lead_start_m, lead_end_m, direction, irregularity)
     setup = full_setup(speed_kmh / 3.6, dt, tables=tables, contact=contact, suspension=suspension)
+    curve = route_curve_terms(setup.car, setup.system, model.track.layout, route, model.schedule.wheel_x,
+                              setup.speed_m_s, dt, direction) if curvature else None
+    if curve is not None:  # the bump stops' offsets are set per step: a system of its own
+        setup = replace(setup, system=setup.system._replace(stop_prm=setup.system.stop_prm.copy()))
+        setup.system.stop_prm[2] = curve.stop_offset[0]
     t0 = time.perf_counter()
     nm = newmark_coefficients(dt)
     if lateral_flexible:
@@ -306,12 +500,12 @@ def run_full_case(layout="cn18", design="original", speed_kmh: float = 250.0, ro
     n = len(model.t)
     irr = full_track.slot_irregularity(model.schedule.irregularity, dt, n)
     start = _flexible_start(model, setup, tabs, lat if lateral_flexible else None, lat_pts,
-                            irr0=None if irr is None else irr[0][0])
+                            irr0=None if irr is None else irr[0][0], curve=curve)
     rec = _Records(np.zeros((n, 31)), np.zeros((n, 31)), np.zeros((n, 16, N_SLOT_OUT)), np.zeros((n, 16)),
                    np.zeros(n, np.int64))
     rec.q[0], rec.slots[0], rec.rail_lateral[0] = start.q, start.slots, start.rail_lateral
     full_track.march_flexible(setup.system, model.track_solver.envelope, nm, model.schedule, tabs, lat, start,
-                              rec, irr=irr)
+                              rec, irr=irr, curve=curve)
     timing["integration_s"] = time.perf_counter() - t0
     res = FullResult(model.t, model.schedule.x_lead, rec.q, rec.qdd, rec.slots, rec.rail_lateral,
                      rec.iterations, setup.car.total_weight_N() / 8.0, timing)
@@ -328,24 +522,27 @@ class _Start:
 
 
 def _flexible_start(model, setup: FullSetup, tabs, lat=None, lat_pts=None, passes: int = 4,
-                    irr0=None) -> _Start:
+                    irr0=None, curve: CurveTerms | None = None) -> _Start:
     """The car at rest on the track's static state of the vertical model at step 0 (irr0 (16,): the
     vertical irregularity under the slots, m, positive down, added to the rail top); with a lateral track
     lat, that track at rest under the car's static forces too (lat.u = K^-1 f, the car re-solved on the
-    displaced rails, `passes` times)."""
+    displaced rails, `passes` times); curve: on a curve, its curvature and static load at step 0."""
     init = model.initial_state()
     s = model.schedule
     nr = model.track.n_rail_dof
     z = np.einsum("ij,ij->i", s.shape[0], init.u[:nr][s.dofs[0]]) + s.c_local[0] * init.P
-    rail = np.zeros((16, 4))
+    rail = np.zeros((16, RAIL_CURVATURE + 1))
     active = tabs[0][0] >= 0
     rail[:, 1] = np.where(active, z + (0.0 if irr0 is None else irr0), 0.0)
-    q, out = static_rigid(setup, tabs[0][0], tabs[1][0], tabs[2][0], rail)
+    load = neutral = None
+    if curve is not None:
+        rail[:, RAIL_CURVATURE], load, neutral = curve.slot_curvature[0], curve.static_load, curve.neutral[0]
+    q, out = static_rigid(setup, tabs[0][0], tabs[1][0], tabs[2][0], rail, load, neutral)
     for _ in range(passes if lat is not None else 0):
         d, w, r = (p[0] for p in lat_pts)
         lat.static_start(full_track.lateral_forces(out, active, d, w, r, lat.u.shape[0]))
         rail[:, 0] = np.where(active, -np.einsum("ij,ij->i", w, lat.u[d]), 0.0)
-        q, out = static_rigid(setup, tabs[0][0], tabs[1][0], tabs[2][0], rail)
+        q, out = static_rigid(setup, tabs[0][0], tabs[1][0], tabs[2][0], rail, load, neutral)
     return _Start(init.u, q, np.zeros(31), out, rail[:, 0].copy())
 
 

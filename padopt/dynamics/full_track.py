@@ -15,9 +15,10 @@ import numpy as np
 from numba import njit
 
 from padopt.dynamics.envelope import chains_advance, envelope_solve_window, track_predict
-from padopt.dynamics.full_contact import OUT_FY, OUT_Q, OUT_YRAIL
+from padopt.dynamics.full_contact import OUT_FY, OUT_Q, OUT_YRAIL, RAIL_CURVATURE
 from padopt.dynamics.full_march import (
     RAIL_AXIS_FROM_GAUGE_M,
+    maxwell_advance,
     newmark_update,
     solve_step,
     vehicle_advance,
@@ -186,11 +187,13 @@ def lateral_forces(out: np.ndarray, active: np.ndarray, dofs: np.ndarray, wts: n
     return f
 
 
-def march_flexible(sy, env, nm, sched, tabs, lat, start, rec, window=400, tol=1e-12, irr=None):
+def march_flexible(sy, env, nm, sched, tabs, lat, start, rec, window=400, tol=1e-12, irr=None, curve=None):
     """The coupled loop over the schedule's steps (Python over steps, numba inside each step); lat: the
     lateral track (full_lateral.WindowedLateral, or RigidLateral); irr: (offset, rate) (n, 16) of the
     vertical irregularity under each slot (m, positive down; m/s along the wheel's path), slot_irregularity;
-    None: smooth rails."""
+    None: smooth rails. curve: the route's curve terms per step (full_model.CurveTerms: the load beyond
+    gravity, the neutral position q0 whose deflection the Maxwell elements and the bump stops subtract, the
+    curvature under each slot; sy must own its stop_prm, which is set per step); None: straight track."""
     ta, tb, tt = tabs
     if irr is None:
         irr = (np.zeros(ta.shape), np.zeros(ta.shape))
@@ -203,12 +206,16 @@ def march_flexible(sy, env, nm, sched, tabs, lat, start, rec, window=400, tol=1e
     w = np.zeros(max(1, int(np.max(np.diff(env.chain_offset)))))
     e = np.zeros(max(1, int(np.max(env.chain_seats))))
     q, qd, qdd = start.q.copy(), np.zeros(31), start.qdd.copy()
-    vehicle_start(sy, q)  # the Maxwell yaw dampers at rest
-    rail = np.zeros((16, 4))
+    vehicle_start(sy, q if curve is None else q - curve.neutral[0])  # the Maxwell yaw dampers at rest
+    rail = np.zeros((16, RAIL_CURVATURE + 1))
     zd = np.zeros(16)
     for step in range(1, len(ta)):
         active = ta[step] >= 0
         b = vehicle_history(sy, nm.a0, nm.a1, nm.a2, q, qd, qdd)
+        if curve is not None:
+            b += curve.load[step]
+            sy.stop_prm[2] = curve.stop_offset[step]
+            rail[:, RAIL_CURVATURE] = curve.slot_curvature[step]
         q0 = q + nm.dt * qd + 0.5 * nm.dt ** 2 * qdd
         track_predict(env, nm, u_r, v_r, a_r, u_c, v_c, xh, yh, b_r, yc, w)
         d, s = sched.dofs[step], sched.shape[step]
@@ -220,7 +227,11 @@ def march_flexible(sy, env, nm, sched, tabs, lat, start, rec, window=400, tol=1e
                                     irr_z[step])
         chains_advance(env, nm.a1, yc, b_r, u_c, v_c, e)
         newmark_update(nm.a0, nm.a2, nm.dt, u_r, v_r, a_r, b_r)
-        vehicle_advance(sy, nm.a0, nm.a2, nm.dt, q, qd, qdd, qn)
+        if curve is None:
+            vehicle_advance(sy, nm.a0, nm.a2, nm.dt, q, qd, qdd, qn)
+        else:  # the Maxwell elements' deflection relative to the neutral position (CurveTerms)
+            maxwell_advance(sy, qn - curve.neutral[step])
+            newmark_update(nm.a0, nm.a2, nm.dt, q, qd, qdd, qn)
         lat.finish(step, out, active, OUT_Q, OUT_FY, OUT_YRAIL)
         rec.q[step], rec.qdd[step], rec.slots[step], rec.iterations[step] = q, qdd, out, it
         rec.rail_lateral[step] = rail[:, 0]

@@ -316,8 +316,10 @@ def seed_numbers(seeds, irregularity: IrregularitySource | None) -> list[int | N
     return values
 
 
-def _check_rank_by(rank_by, settings: EvaluationSettings) -> tuple[str, ...]:
-    names = metric_names(settings)
+def check_rank_by(rank_by, settings: EvaluationSettings, names: list[str] | None = None) -> tuple[str, ...]:
+    """rank_by (a metric name or several) checked against `names` (default: the metrics evaluate() reports
+    under `settings`); InputError naming rank_by otherwise."""
+    names = metric_names(settings) if names is None else names
     rank_by = tuple([rank_by] if isinstance(rank_by, str) else rank_by)
     bad = [c for c in rank_by if c not in names]
     if not rank_by or bad:
@@ -472,7 +474,7 @@ def confirm(designs=("original", "table2"), layout="cn18", speed_kmh=250.0, rout
     settings = RunSettings(base, track_params, load_vehicle(vehicle),
                            load_rail_geometry(geometry or DEFAULT_RAIL_GEOMETRY), ops[0].route, ops[0].speed_kmh,
                            dt, lead_start_m, lead_end_m, irr, ev, ops[0].direction)
-    seed_list, rank_by = seed_numbers(seeds, irr), _check_rank_by(rank_by, ev)
+    seed_list, rank_by = seed_numbers(seeds, irr), check_rank_by(rank_by, ev)
     meta = _meta(layout_label, settings, vehicle, geometry, [s for s in seed_list if s is not None], rank_by)
     inputs = fingerprint([inputs_digest(base, vehicle, geometry, track_params.source), ev.digest,
                            irr.describe() if irr is not None else None])

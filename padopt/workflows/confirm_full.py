@@ -3,14 +3,16 @@ real wheel and rail profiles with FASTSIM creep, padopt.dynamics.full_model), on
 operating case) plus the 'uniform' reference, in parallel (joblib), resumable by content key: the runs, their
 names, the operating cases, the seeds and the resume key are the vertical confirmation's
 (padopt.workflows.confirm), with the model's name and options added to the key. Supported: the main route,
-facing, trailing or both, one or several speeds, smooth rails or an irregularity (a spectrum with seeds, or a
+the diverging route, facing, trailing or both, one or several speeds, smooth rails or an irregularity (a spectrum with seeds, or a
 measured profile), the track flexible vertically and laterally (docs/full_dynamics.md); the diverging route
-is refused (no contact tables of its rails).
+(or both) at its permitted speed, on its own rail-pair tables and with its curve (docs/full_dynamics.md).
 
 Outputs (out_dir; every file written whole, summary.json rewritten as each run finishes, so an interrupted
 run keeps its finished runs and a re-run skips them): summary.json (`model`: "full", per run its design,
 seed, operating case and per-panel maxima: vertical and lateral wheel force, Y/Q, wheelset lateral
-displacement, car-body lateral acceleration; per design the statistics over its seeds), per run
+displacement, car-body lateral acceleration; its evaluation, the vertical confirmation's (P1/P2, filtered
+forces, unloading rates, car-body vertical metrics, padopt.dynamics.evaluation) and the lateral quantities
+(padopt.dynamics.full_evaluation); per design the statistics over its seeds; the ranking), per run
 `timeseries_<run>.csv` (the leading wheelset's position (m) and each wheel's Q and Y (kN) against time) and,
 with a spectrum, the profile of each seed `irregularity_s<seed>.csv`.
 Units: km/h and kN at the edges, SI inside.
@@ -32,11 +34,20 @@ from tqdm import tqdm
 from padopt._version import __version__
 from padopt.dynamics.contact import load_rail_geometry
 from padopt.dynamics.coupled import run_span
+from padopt.dynamics.evaluation import load_evaluation
 from padopt.dynamics.full_contact import ContactParameters
+from padopt.dynamics.full_evaluation import NOT_AVAILABLE, evaluate_full
+from padopt.dynamics.full_evaluation import metric_names as full_metric_names
 from padopt.dynamics.full_model import TOL_M, panel_summary, run_full_case
 from padopt.dynamics.integrator import blas_threads
 from padopt.dynamics.irregularity import irregularity_source
-from padopt.dynamics.operating import operating_cases, parse_directions, parse_routes, parse_speeds
+from padopt.dynamics.operating import (
+    diverging_speed,
+    operating_cases,
+    parse_directions,
+    parse_routes,
+    parse_speeds,
+)
 from padopt.dynamics.track import load_track_dynamics
 from padopt.dynamics.vehicle import load_vehicle
 from padopt.errors import InputError
@@ -46,38 +57,41 @@ from padopt.io.confirm_outputs import write_irregularity_csv, write_json_atomic
 from padopt.layout.load import load_layout
 from padopt.workflows.confirm import (
     DEFAULT_RAIL_GEOMETRY,
+    DEFAULT_RANK_BY,
+    RANK_PANELS,
     CaseRun,
     RunSettings,
     case_key,
     case_runs,
     check_irregularity,
+    check_rank_by,
     confirm_cases,
     design_statistics,
     fingerprint,
     inputs_digest,
     ordered_summary,
+    ranking,
     reusable_cases,
     seed_numbers,
     summary_ranges,
     wheel_span,
 )
 
-FULL_ROUTES = ("main",)
+FULL_ROUTES = ("main", "diverging", "both")  # the diverging route: its own rail-pair tables and its curve (FC3, FC4)
 SCHEDULE_VEHICLE = "crh2"  # the vertical car whose wheel positions and contact schedule the full model uses
 FULL_VEHICLE = "crh2_full"
 FULL_DATA = ("vehicles/crh2_full.toml", "dynamics/track_lateral.toml", "profiles")  # read by the full model only
 
 
 def check_full_options(route: str, direction: str, irregularity, seeds) -> tuple:
-    """Refuse, naming the option, what the full model does not support: a route other than 'main' (the
-    diverging route's rails have no contact tables: data/profiles/cn18_sections.csv holds the through
-    route's control sections only). Returns (directions, the irregularity source or None, the seed list
-    as the vertical confirmation's: [None] for smooth rails or a measured profile, else the seeds)."""
+    """Refuse, naming the option, what the full model does not support: a route other than 'main',
+    'diverging' or 'both' (the rail pairs of other routes have no sections in data/profiles). Returns
+    (directions, the irregularity source or None, the seed list as the vertical confirmation's: [None] for
+    smooth rails or a measured profile, else the seeds)."""
     if route not in FULL_ROUTES:
-        raise InputError(f"the full model runs the main route only, got '{route}': the diverging route's rails "
-                         "(curved switch and closure rails, the point rails' diverging side) have no contact "
-                         "tables (padopt/data/profiles/cn18_sections.csv holds the through route's sections "
-                         "only); run it with --model vertical", entry="route")
+        raise InputError(f"the full model runs the routes {', '.join(FULL_ROUTES)}, got {route!r} (only their "
+                         "rail pairs have sections in padopt/data/profiles); run it with --model vertical",
+                         entry="route")
     directions = parse_directions(direction)
     irr = irregularity_source(irregularity)
     return directions, irr, seed_numbers(seeds, irr)
@@ -96,8 +110,10 @@ def _full_inputs_digest() -> str:
     return h.hexdigest()[:16]
 
 
-def _full_meta(layout_label: str, settings: RunSettings, seeds: list, lateral_flexible: bool) -> dict:
-    """The summary's meta: the first operating case's set-up and the full model's options (in the key)."""
+def _full_meta(layout_label: str, settings: RunSettings, seeds: list, lateral_flexible: bool,
+               rank_by: tuple[str, ...]) -> dict:
+    """The summary's meta: the first operating case's set-up, the full model's options (in the key), the
+    evaluation file and the ranking criteria."""
     p, irr = settings.params, settings.irregularity
     return {"model": "full", "layout": layout_label, "route": settings.route, "speed_kmh": settings.speed_kmh,
             "direction": settings.direction, "vehicle": FULL_VEHICLE, "schedule_vehicle": SCHEDULE_VEHICLE,
@@ -108,7 +124,12 @@ def _full_meta(layout_label: str, settings: RunSettings, seeds: list, lateral_fl
             "irregularity": irr.describe() if irr is not None else None, "seeds": seeds, "padopt": __version__,
             "x_measure": "position of the leading wheelset from the turnout front (m)",
             "wheel": "lead_right_*: the right wheel of the leading wheelset (the switch-rail side; trailing: the "
-                     "mirror image of the car, assumption FC2); else over all wheels"}
+                     "mirror image of the car, assumption FC2); else over all wheels",
+            "evaluation_wheels": "evaluation: the four right (switch-rail side) wheels, each while it is in the "
+                                 "panel; other_side_*: the left wheels; wheelset lateral by each wheelset's x; car "
+                                 "body (vertical and lateral) by the leading wheelset's x",
+            "evaluation_file": settings.evaluation.source, "rank_by": list(rank_by),
+            "not_evaluated": NOT_AVAILABLE}
 
 
 def _write_case_csv(path: Path, series: np.ndarray) -> None:
@@ -122,7 +143,8 @@ def run_full(run: CaseRun, settings: RunSettings, lateral_flexible: bool = True,
              out_dir: Path | None = None) -> tuple[str, dict]:
     """One run of the full model (a worker): (its name, its summary entry: design, seed, operating case,
     panels (the maxima of full_model.panel_summary over the vertical confirmation's ranges), wall_s,
-    timing_s, iterations per step); with out_dir its time series timeseries_<name>.csv, written whole."""
+    timing_s, iterations per step, evaluation: full_evaluation.evaluate_full, the vertical confirmation's
+    evaluation keys and the lateral ones); with out_dir its time series timeseries_<name>.csv, written whole."""
     s = run.settings(settings)
     profile = s.irregularity.realise(run.seed) if s.irregularity is not None else None
     t0 = time.perf_counter()
@@ -135,6 +157,10 @@ def run_full(run: CaseRun, settings: RunSettings, lateral_flexible: bool = True,
              "wall_s": time.perf_counter() - t0, "timing_s": dict(r.timing),
              "iterations_per_step": float(r.iterations[1:].mean()) if len(r.t) > 1 else 0.0,
              "panels": panel_summary(r, summary_ranges(s.layout, s.direction))}
+    t1 = time.perf_counter()
+    entry["evaluation"] = evaluate_full(r, summary_ranges(s.layout, s.direction), s.vehicle, s.direction,
+                                        s.evaluation)
+    entry["timing_s"]["evaluation_s"] = time.perf_counter() - t1
     if out_dir is not None:
         w = r.wheels()
         _write_case_csv(out_dir / f"timeseries_{run.name}.csv",
@@ -156,9 +182,17 @@ def _execute(todo: list[CaseRun], keys: dict, summary: dict, runs, settings: Run
                 write_json_atomic(out / "summary.json", {"model": "full", **ordered_summary(summary, runs)})
 
 
-def _by_operating_case(summary: dict, runs: list[CaseRun], ops, settings: RunSettings) -> dict:
+def rank_panels(layout) -> tuple[str, ...]:
+    """The panels the designs are ranked on: the turnout's (switch, closure, crossing) or, on a layout
+    without panels (plain track), the whole 'turnout' range."""
+    present = tuple(p for p in RANK_PANELS if p in layout.panel_ranges_m())
+    return present or ("turnout",)
+
+
+def _by_operating_case(summary: dict, runs: list[CaseRun], ops, settings: RunSettings, rank_by) -> dict:
     """Per operating case: route, direction, speed (km/h), the leading wheelset's span (m, in the direction
-    of travel), its runs and the per-design statistics over the seeds of every panel maximum."""
+    of travel), its runs, the per-design statistics over the seeds of every evaluation metric ("designs")
+    and of every panel maximum ("maxima"), and the ranking."""
     p = settings.params
     start = p.lead_start_m if settings.lead_start_m is None else settings.lead_start_m
     end = p.lead_end_m if settings.lead_end_m is None else settings.lead_end_m
@@ -169,7 +203,9 @@ def _by_operating_case(summary: dict, runs: list[CaseRun], ops, settings: RunSet
         out[op.label] = {"route": op.route, "direction": op.direction, "speed_kmh": op.speed_kmh,
                          "lead_start_m": x0, "lead_end_m": x1, "tag": op.tag,
                          "cases": [r.name for r in mine if r.name in summary["cases"]],
-                         "designs": design_statistics(summary["cases"], mine, field="panels")}
+                         "designs": design_statistics(summary["cases"], mine),
+                         "maxima": design_statistics(summary["cases"], mine, field="panels"),
+                         "ranking": ranking(summary["cases"], mine, rank_by, rank_panels(settings.layout))}
     return out
 
 
@@ -183,15 +219,28 @@ def _check_numbers(dt: float, n_jobs) -> None:
 def confirm_full(designs, layout="cn18", speeds_kmh=(250.0,), route: str = "main", direction: str = "facing",
                  out_dir=None, n_jobs: int | None = None, dt: float = 1e-4, irregularity=None, seeds=1, *,
                  lateral_flexible: bool = True, lead_start_m: float | None = None,
-                 lead_end_m: float | None = None, progress: bool = False) -> dict:
+                 lead_end_m: float | None = None, progress: bool = False, rank_by=DEFAULT_RANK_BY,
+                 evaluation: str | Path | None = None, diverging_speed_kmh: float | None = None) -> dict:
     """Every design and 'uniform' on every seed in every operating case (speeds in km/h, direction 'facing',
-    'trailing' or 'both', the main route) with the full model; the summary (and, with out_dir, its files):
+    'trailing' or 'both'; route 'main', 'diverging' or 'both', the diverging route at diverging_speed_kmh,
+    default its permitted speed in the track data, as the vertical confirmation) with the full model; the
+    summary (and, with out_dir, its files):
 
         {"model": "full", "meta": {...}, "cases": {run: {"design", "seed", "operating", "wall_s", "timing_s",
-         "iterations_per_step", "key", "panels": {panel: {"wheel_force_max_kN", ..., }}}}, "reused": [...],
+         "iterations_per_step", "key", "panels": {panel: {"wheel_force_max_kN", ..., }},
+         "evaluation": {panel: {"P1_kN", "P2_kN", "Q20_max_kN", ..., "derailment_coefficient_max", ...}}}},
+         "reused": [...],
          "designs": {design: {"cases", "panels": {panel: {metric: {n, mean, std, p95, min, max}}}}},
+         "maxima": (the same of the runs' "panels"), "ranking": {"criteria", "panels": {panel: {"order", "rows"}}},
          "operating_cases": {label: {"route", "direction", "speed_kmh", "lead_start_m", "lead_end_m", "tag",
-                                     "cases", "designs"}}}
+                                     "cases", "designs", "maxima", "ranking"}}}
+
+    "evaluation", "designs" and "ranking" are the vertical confirmation's (padopt.dynamics.evaluation on the
+    full model's wheel forces, padopt.dynamics.full_evaluation) with the lateral quantities added
+    (full_evaluation.LATERAL_METRICS; rankable); rank_by: metrics of full_evaluation.metric_names (default
+    P2, then the weighted car-body vertical acceleration), ranked on the turnout's panels (rank_panels);
+    evaluation: the evaluation data file (default padopt/data/evaluation/default.toml; its digest is in the
+    key).
 
     Runs are named as the vertical confirmation's, <design>[_<label>][_s<seed>], and resumed by the same
     content key (padopt.workflows.confirm._case_key) with the model ('full') and its options (dt,
@@ -201,21 +250,24 @@ def confirm_full(designs, layout="cn18", speeds_kmh=(250.0,), route: str = "main
     directions, irr, seed_list = check_full_options(route, direction, irregularity, seeds)
     speeds = parse_speeds(speeds_kmh)
     _check_numbers(dt, n_jobs)
+    ev = load_evaluation(evaluation)
+    rank_by = check_rank_by(rank_by, ev, full_metric_names(ev))
     base = load_layout(layout)  # a Layout is returned as is
-    parse_routes(route, base.routes, base.name)
+    routes = parse_routes(route, base.routes, base.name)
     params = load_track_dynamics()
-    ops = operating_cases(FULL_ROUTES, directions, speeds)
+    div = diverging_speed(diverging_speed_kmh, params) if "diverging" in routes else None
+    ops = operating_cases(routes, directions, speeds, div)
     settings = RunSettings(base, params, load_vehicle(SCHEDULE_VEHICLE), load_rail_geometry(DEFAULT_RAIL_GEOMETRY),
-                           ops[0].route, ops[0].speed_kmh, dt, lead_start_m, lead_end_m, irr, None, ops[0].direction)
+                           ops[0].route, ops[0].speed_kmh, dt, lead_start_m, lead_end_m, irr, ev, ops[0].direction)
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
         check_writable_folder(out)
     runs = case_runs(confirm_cases(designs, base), seed_list, ops)
     irregularity_files = check_irregularity(settings, seed_list, out or Path("."), ops)
     label = base.name if not isinstance(layout, (str, Path)) else str(layout)
-    meta = _full_meta(label, settings, [s for s in seed_list if s is not None], lateral_flexible)
+    meta = _full_meta(label, settings, [s for s in seed_list if s is not None], lateral_flexible, rank_by)
     inputs = fingerprint([inputs_digest(base, SCHEDULE_VEHICLE, None, params.source), _full_inputs_digest(),
-                           irr.describe() if irr is not None else None])
+                           irr.describe() if irr is not None else None, ev.digest])
     keys = {r.name: case_key(r, meta, inputs, settings) for r in runs}
     summary = {"meta": meta, "cases": {}}
     if out is not None:
@@ -228,8 +280,10 @@ def confirm_full(designs, layout="cn18", speeds_kmh=(250.0,), route: str = "main
         _execute(todo, keys, summary, runs, settings, out, n_jobs, lateral_flexible, progress)
     first = [r for r in runs if r.op == ops[0]]
     summary = {"model": "full", **ordered_summary(summary, runs), "reused": [r.name for r in runs if r not in todo]}
-    summary["designs"] = design_statistics(summary["cases"], first, field="panels")
-    summary["operating_cases"] = _by_operating_case(summary, runs, ops, settings)
+    summary["designs"] = design_statistics(summary["cases"], first)
+    summary["maxima"] = design_statistics(summary["cases"], first, field="panels")
+    summary["ranking"] = ranking(summary["cases"], first, rank_by, rank_panels(base))
+    summary["operating_cases"] = _by_operating_case(summary, runs, ops, settings, rank_by)
     if out is not None:
         write_json_atomic(out / "summary.json", summary)
     return summary
@@ -259,7 +313,7 @@ def full_table(summary: dict) -> str:
     seeds = summary.get("meta", {}).get("seeds") or []
     if len(seeds) > 1:
         lines.append(f"over seeds {', '.join(map(str, seeds))} (mean ± standard deviation):")
-        for design, d in summary.get("designs", {}).items():
+        for design, d in summary.get("maxima", {}).items():
             for panel in _panels(d["panels"]):
                 st = d["panels"].get(panel)
                 if st:
@@ -268,7 +322,7 @@ def full_table(summary: dict) -> str:
     m = summary.get("meta", {})
     irr = (m.get("irregularity") or {}).get("spectrum") or (m.get("irregularity") or {}).get("file") or "smooth rails"
     lines.append("(full model: 31-DOF CRH2, real profiles, FASTSIM; the track flexible vertically and laterally; "
-                 f"main route, {m.get('direction', 'facing')} first, {irr}; docs/full_dynamics.md)")
+                 f"{m.get('route', 'main')} route, {m.get('direction', 'facing')} first, {irr}; docs/full_dynamics.md)")
     return "\n".join(lines)
 
 
