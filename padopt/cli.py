@@ -606,9 +606,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "wheelset_lateral_max_mm, carbody_lateral_acc_max_m_s2 and others")
     cf.add_argument("--evaluation", default=None, metavar="FILE",
                     help="evaluation data file (filters, limits; default padopt/data/evaluation/default.toml)")
-    cf.add_argument("--model", choices=("vertical", "full"), default="vertical",
-                    help="vertical: the 17-DOF car on the vertical track (default, fast screening); full: the 31-DOF "
-                         "car on real profiles with FASTSIM creep (main route; facing, trailing; irregularity and seeds)")
+    cf.add_argument("--model", choices=("vertical", "full"), default="full",
+                    help="full (default): the 31-DOF car on real profiles with FASTSIM creep, the track flexible "
+                         "vertically and laterally (about 25 s a case on 2 cores); vertical: the 17-DOF car on the "
+                         "vertical track (about 9 s a case, for fast screening)")
     cf.add_argument("--quiet", action="store_true")
     _json_option(cf)
     _any_layout_option(cf)

@@ -166,8 +166,8 @@ def test_bad_operating_options_are_refused_before_any_work(tmp_path, kwargs, mes
 ])
 def test_the_cli_refuses_bad_operating_options_with_exit_2_and_no_traceback(tmp_path, argv, option):
     out = tmp_path / "dyn"
-    run = subprocess.run([sys.executable, "-m", "padopt.cli", "confirm", "original", "--out", str(out), "--quiet",
-                          *argv], check=False, capture_output=True, text=True)
+    run = subprocess.run([sys.executable, "-m", "padopt.cli", "confirm", "original", "--model", "vertical", "--out",
+                          str(out), "--quiet", *argv], check=False, capture_output=True, text=True)
     assert run.returncode == 2 and option in run.stderr and "Traceback" not in run.stderr
     assert not out.exists()
 

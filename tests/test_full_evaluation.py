@@ -184,7 +184,7 @@ def test_a_bad_rank_by_of_the_full_model_exits_2_naming_the_option(tmp_path):
 
 
 def test_a_lateral_metric_is_refused_by_the_vertical_model(tmp_path):
-    res = cli("original", "--rank-by", "derailment_coefficient_max", "--out", str(tmp_path / "r"))
+    res = cli("original", "--model", "vertical", "--rank-by", "derailment_coefficient_max", "--out", str(tmp_path / "r"))
     assert res.returncode == 2 and "--rank-by" in res.stderr and not (tmp_path / "r").exists()
 
 

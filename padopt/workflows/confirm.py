@@ -373,9 +373,11 @@ def check_irregularity(settings: RunSettings, seeds: list[int | None], out: Path
     return [out / f"irregularity_s{s}.csv" for s in seeds] if irr.is_random else []
 
 
-def _by_operating_case(summary: dict, runs: list[CaseRun], ops, settings: RunSettings, rank_by) -> dict:
+def by_operating_case(summary: dict, runs: list[CaseRun], ops, settings: RunSettings, rank_by,
+                      panels=RANK_PANELS, maxima: bool = False) -> dict:
     """Per operating case (by label): its route, direction, speed (km/h), where the leading wheelset starts
-    and ends (m, in the direction of travel), its runs, the design statistics and the ranking."""
+    and ends (m, in the direction of travel), its runs, the design statistics and the ranking on `panels`;
+    with maxima (the full model) also the statistics of every panel maximum ("maxima")."""
     p = settings.params
     start = p.lead_start_m if settings.lead_start_m is None else settings.lead_start_m
     end = p.lead_end_m if settings.lead_end_m is None else settings.lead_end_m
@@ -387,7 +389,8 @@ def _by_operating_case(summary: dict, runs: list[CaseRun], ops, settings: RunSet
                          "lead_start_m": x0, "lead_end_m": x1, "tag": op.tag,
                          "cases": [r.name for r in mine if r.name in summary["cases"]],
                          "designs": design_statistics(summary["cases"], mine),
-                         "ranking": ranking(summary["cases"], mine, rank_by)}
+                         **({"maxima": design_statistics(summary["cases"], mine, field="panels")} if maxima else {}),
+                         "ranking": ranking(summary["cases"], mine, rank_by, panels)}
     return out
 
 
@@ -492,7 +495,7 @@ def confirm(designs=("original", "table2"), layout="cn18", speed_kmh=250.0, rout
     summary = {**ordered_summary(summary, runs), "reused": [r.name for r in runs if r not in todo]}
     summary["designs"] = design_statistics(summary["cases"], first)
     summary["ranking"] = ranking(summary["cases"], first, rank_by)
-    summary["operating_cases"] = _by_operating_case(summary, runs, ops, settings, rank_by)
+    summary["operating_cases"] = by_operating_case(summary, runs, ops, settings, rank_by)
     write_json_atomic(out / "summary.json", summary)
     if figures:
         _write_figures(out, runs, ops, seed_list[0], base)

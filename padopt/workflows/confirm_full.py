@@ -33,7 +33,6 @@ from tqdm import tqdm
 
 from padopt._version import __version__
 from padopt.dynamics.contact import load_rail_geometry
-from padopt.dynamics.coupled import run_span
 from padopt.dynamics.evaluation import load_evaluation
 from padopt.dynamics.full_contact import ContactParameters
 from padopt.dynamics.full_evaluation import NOT_AVAILABLE, evaluate_full
@@ -61,6 +60,7 @@ from padopt.workflows.confirm import (
     RANK_PANELS,
     CaseRun,
     RunSettings,
+    by_operating_case,
     case_key,
     case_runs,
     check_irregularity,
@@ -189,26 +189,6 @@ def rank_panels(layout) -> tuple[str, ...]:
     return present or ("turnout",)
 
 
-def _by_operating_case(summary: dict, runs: list[CaseRun], ops, settings: RunSettings, rank_by) -> dict:
-    """Per operating case: route, direction, speed (km/h), the leading wheelset's span (m, in the direction
-    of travel), its runs, the per-design statistics over the seeds of every evaluation metric ("designs")
-    and of every panel maximum ("maxima"), and the ranking."""
-    p = settings.params
-    start = p.lead_start_m if settings.lead_start_m is None else settings.lead_start_m
-    end = p.lead_end_m if settings.lead_end_m is None else settings.lead_end_m
-    out = {}
-    for op in ops:
-        mine = [r for r in runs if r.op == op]
-        x0, x1 = run_span(settings.layout, op.direction, start, end)
-        out[op.label] = {"route": op.route, "direction": op.direction, "speed_kmh": op.speed_kmh,
-                         "lead_start_m": x0, "lead_end_m": x1, "tag": op.tag,
-                         "cases": [r.name for r in mine if r.name in summary["cases"]],
-                         "designs": design_statistics(summary["cases"], mine),
-                         "maxima": design_statistics(summary["cases"], mine, field="panels"),
-                         "ranking": ranking(summary["cases"], mine, rank_by, rank_panels(settings.layout))}
-    return out
-
-
 def _check_numbers(dt: float, n_jobs) -> None:
     if not (isinstance(dt, int | float) and math.isfinite(dt) and 0 < dt <= 1e-3):
         raise InputError(f"must lie in (0, 0.001] s, got {dt!r}", entry="dt")
@@ -283,7 +263,8 @@ def confirm_full(designs, layout="cn18", speeds_kmh=(250.0,), route: str = "main
     summary["designs"] = design_statistics(summary["cases"], first)
     summary["maxima"] = design_statistics(summary["cases"], first, field="panels")
     summary["ranking"] = ranking(summary["cases"], first, rank_by, rank_panels(base))
-    summary["operating_cases"] = _by_operating_case(summary, runs, ops, settings, rank_by)
+    summary["operating_cases"] = by_operating_case(summary, runs, ops, settings, rank_by, rank_panels(settings.layout),
+                                                  maxima=True)
     if out is not None:
         write_json_atomic(out / "summary.json", summary)
     return summary
