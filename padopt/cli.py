@@ -126,6 +126,24 @@ def cmd_layout_plot(args) -> int:
     return 0
 
 
+# ---- profiles ---------------------------------------------------------------------------------------
+def cmd_profiles_conicity(args) -> int:
+    from padopt.dynamics.conicity import conicity
+    from padopt.io.conicity_report import conicity_json, conicity_text, plot_delta_r
+
+    plot = _writable(args.plot)
+    c = conicity(args.wheel, args.rail, amplitude_m=args.amplitude_mm * 1e-3, gauge_m=args.gauge_mm * 1e-3,
+                 back_to_back_m=args.back_to_back_mm * 1e-3, inclination=1.0 / args.cant)
+    wrote = [str(plot_delta_r(c, plot))] if plot is not None else []
+    if args.json:
+        _print_json({**conicity_json(c), "wrote": wrote})
+    else:
+        print(conicity_text(c))
+        if wrote:
+            print("wrote " + wrote[0])
+    return 0
+
+
 # ---- stiffness --------------------------------------------------------------------------------------
 def cmd_stiffness(args) -> int:
     from padopt.design.evaluate import evaluate, evaluator
@@ -470,6 +488,24 @@ def build_parser() -> argparse.ArgumentParser:
     _out_option(pl, "figure file (.png, .pdf, .svg)", required=True)
     _json_option(pl)
     pl.set_defaults(func=cmd_layout_plot)
+
+    pr = sub.add_parser("profiles", help="wheel and rail profiles: equivalent conicity")
+    psub = pr.add_subparsers(dest="profiles_command", required=True)
+    co = psub.add_parser("conicity", help="equivalent conicity of a wheel on a rail (EN 15302: the cone of the "
+                                          "same kinematic wavelength), with the rolling-radius difference plot")
+    co.add_argument("wheel", help="wheel profile: a packaged name (wheel_lma, wheel_s1002) or a CSV file")
+    co.add_argument("rail", help="rail profile: a packaged name (rail_cn60, rail_uic60_mbench) or a CSV file")
+    co.add_argument("--amplitude-mm", type=_ranged(float, 0.0, 12.0, lo_open=True, unit="mm"), default=3.0,
+                    help="lateral amplitude of the wheelset (mm, default 3)")
+    co.add_argument("--gauge-mm", type=_ranged(float, 1380.0, 1500.0, unit="mm"), default=1435.0,
+                    help="track gauge (mm, default 1435)")
+    co.add_argument("--back-to-back-mm", type=_ranged(float, 1300.0, 1400.0, unit="mm"), default=1353.0,
+                    help="wheelset back-to-back distance (mm, default 1353, Chinese EMUs)")
+    co.add_argument("--cant", type=_ranged(float, 10.0, 1e6, unit="(1:N)"), default=40.0,
+                    help="rail cant 1:N (default 40)")
+    co.add_argument("--plot", default=None, help="figure of the rolling-radius difference (.png, .pdf, .svg)")
+    _json_option(co)
+    co.set_defaults(func=cmd_profiles_conicity)
 
     st = sub.add_parser("stiffness", help="track stiffness along every rail of both routes")
     _layout_options(st)

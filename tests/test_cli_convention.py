@@ -43,8 +43,12 @@ def small_plain(tmp_path_factory):
     return path
 
 
+NO_LAYOUT = {"profiles conicity"}  # a wheel on a rail: reads no turnout
+
+
 def test_every_command_takes_the_layout_as_an_option():
-    missing = [name for name, p in _subcommands(build_parser()) if "--layout" not in _options(p)]
+    missing = [name for name, p in _subcommands(build_parser())
+               if "--layout" not in _options(p) and name not in NO_LAYOUT]
     assert missing == []
 
 

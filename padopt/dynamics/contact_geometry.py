@@ -35,7 +35,9 @@ __all__ = [
     "build_section_tables",
     "direct_contact",
     "equilibrium_contact",
+    "en15302_conicity",
     "equivalent_conicity",
+    "kinematic_wavelength_m",
     "hertz_semi_axes",
     "plain_track",
     "rolling_radius_difference",
@@ -206,6 +208,41 @@ def equivalent_conicity(y_grid, delta_r, amplitude_m: float, method: str = "harm
     th = np.linspace(0.0, 2.0 * math.pi, 2001)
     f = np.interp(amplitude_m * np.sin(th), y_grid, delta_r) * np.sin(th)
     return float(np.trapezoid(f, th) / (2.0 * math.pi * amplitude_m))
+
+
+def kinematic_wavelength_m(y_grid, delta_r, amplitude_m: float, r0_m: float, half_span_m: float) -> float:
+    """The wavelength (m) of the kinematic (Klingel) oscillation of a free wheelset of rolling radius r0 and
+    contact half distance e (m) with the rolling-radius difference Delta r(y) (y grid, m), started at the
+    lateral amplitude A: y'' = -Delta r(y) / (2 e r0) along the track, integrated through one period with the
+    first return to y = A (scipy's solve_ivp, events)."""
+    from scipy.integrate import solve_ivp
+
+    y_grid, delta_r = np.asarray(y_grid, float), np.asarray(delta_r, float)
+
+    def rhs(x, q):
+        return [q[1], -np.interp(q[0], y_grid, delta_r) / (2.0 * half_span_m * r0_m)]
+
+    def back_at_start(x, q):  # y' is 0 at y = -A (crossing upward) and again at y = A (crossing downward)
+        return q[1]
+    back_at_start.direction = -1.0
+
+    guess = 2.0 * math.pi * math.sqrt(r0_m * half_span_m / max(abs(equivalent_conicity(
+        y_grid, delta_r, amplitude_m, "secant")), 1e-6))
+    sol = solve_ivp(rhs, (0.0, 4.0 * guess), [amplitude_m, 0.0], events=back_at_start, rtol=1e-10, atol=1e-13,
+                    max_step=guess / 200.0)
+    ends = sol.t_events[0][sol.t_events[0] > 0.25 * guess]
+    if not len(ends):
+        raise ValueError("no kinematic oscillation at this amplitude (Delta r does not restore the wheelset)")
+    return float(ends[0])
+
+
+def en15302_conicity(y_grid, delta_r, amplitude_m: float, r0_m: float = 0.43, half_span_m: float = 0.7465) -> float:
+    """The equivalent conicity as EN 15302 defines it: the slope of the cone whose wheelset has the same
+    kinematic wavelength L at the amplitude A, tan(gamma_e) = (2 pi)^2 r0 e / L^2 (Klingel:
+    L = 2 pi sqrt(r0 e / gamma)). L from `kinematic_wavelength_m`; the result does not depend on r0 and e (both
+    scale L^2 alike), which only set the scale of the integration. A cone gives its slope."""
+    L = kinematic_wavelength_m(y_grid, delta_r, amplitude_m, r0_m, half_span_m)
+    return float((2.0 * math.pi) ** 2 * r0_m * half_span_m / L**2)
 
 
 # --------------------------------------------------------------------------------------------------------
