@@ -11,12 +11,12 @@ from padopt.files import atomic_path
 
 
 def conicity_text(c: Conicity) -> str:
-    return "\n".join([
-        f"equivalent conicity of {c.wheel} on {c.rail} (cant 1:{1 / c.inclination:.0f}, gauge {c.gauge_m * 1e3:.0f} mm, "
-        f"back-to-back {c.back_to_back_m * 1e3:.0f} mm) at an amplitude of {c.amplitude_m * 1e3:g} mm:",
-        f"  EN 15302 (the cone of the same kinematic wavelength): {c.en15302:.4f}  "
-        f"(wavelength {c.wavelength_m:.2f} m for r0 {c.r0_m:.3f} m, e {c.half_span_m:.4f} m)",
-        f"  harmonic linearisation: {c.harmonic:.4f};  secant Delta r(A) / 2A: {c.secant:.4f}"])
+    head = (f"equivalent conicity of {c.wheel} on {c.rail} (cant 1:{1 / c.inclination:.0f}, gauge "
+            f"{c.gauge_m * 1e3:.0f} mm, back-to-back {c.back_to_back_m * 1e3:.0f} mm) at an amplitude of "
+            f"{c.amplitude_m * 1e3:g} mm:")
+    en = (f"  EN 15302 (the cone of the same kinematic wavelength): {c.en15302:.4f}  (wavelength "
+          f"{c.wavelength_m:.2f} m for r0 {c.r0_m:.3f} m, e {c.half_span_m:.4f} m)")
+    return "\n".join([head, en, f"  harmonic linearisation: {c.harmonic:.4f};  secant Delta r(A) / 2A: {c.secant:.4f}"])
 
 
 def conicity_json(c: Conicity) -> dict:
