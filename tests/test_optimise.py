@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from taylor import assert_taylor
 
 from padopt.design.model import design_plates
 from padopt.fe.evaluator import Evaluator
@@ -80,21 +81,6 @@ def _x_and_direction(n: int, seed: int = 0):
     """A generic point ((kN/mm)/m) and a unit-size direction."""
     rng = np.random.default_rng(seed)
     return rng.uniform(60.0, 160.0, n), rng.uniform(-1.0, 1.0, n)
-
-
-def remainder_orders(f, x, d, df_d, h0: float, halvings: int = 4):
-    """Observed orders of the first- and second-order Taylor remainders of f at x along d (df_d = f'(x) d)."""
-    f0 = np.asarray(f(x), float)
-    hs = h0 / 2.0 ** np.arange(halvings + 1)
-    r1 = np.array([np.linalg.norm(np.asarray(f(x + h * d), float) - f0) for h in hs])
-    r2 = np.array([np.linalg.norm(np.asarray(f(x + h * d), float) - f0 - h * np.asarray(df_d)) for h in hs])
-    return np.log2(r1[:-1] / r1[1:]), np.log2(r2[:-1] / r2[1:])
-
-
-def assert_taylor(f, x, d, df_d, h0):
-    first, second = remainder_orders(f, x, d, df_d, h0)
-    assert np.allclose(first, 1.0, atol=0.1), first
-    assert np.allclose(second, 2.0, atol=0.1), second
 
 
 # ---- gradients ----------------------------------------------------------------------------------------

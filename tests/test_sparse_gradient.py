@@ -10,6 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from taylor import assert_taylor
 
 import padopt
 from padopt.design.model import design_plates
@@ -21,21 +22,6 @@ from padopt.optimise.problem import SCALE, Settings
 def _design(ev: Evaluator, seed: int = 0) -> np.ndarray:
     """A generic design around the layout's own pads (N/m per m)."""
     return ev.k0 * np.random.default_rng(seed).uniform(0.7, 1.3, len(ev.k0))
-
-
-def _remainder_orders(f, x, d, df_d, h0: float, halvings: int = 4):
-    """Observed orders of the first- and second-order Taylor remainders of f at x along d (df_d = f'(x) d)."""
-    f0 = np.asarray(f(x), float)
-    hs = h0 / 2.0 ** np.arange(halvings + 1)
-    r1 = np.array([np.linalg.norm(np.asarray(f(x + h * d), float) - f0) for h in hs])
-    r2 = np.array([np.linalg.norm(np.asarray(f(x + h * d), float) - f0 - h * np.asarray(df_d)) for h in hs])
-    return np.log2(r1[:-1] / r1[1:]), np.log2(r2[:-1] / r2[1:])
-
-
-def _assert_taylor(f, x, d, df_d, h0):
-    first, second = _remainder_orders(f, x, d, df_d, h0)
-    assert np.allclose(first, 1.0, atol=0.1), first
-    assert np.allclose(second, 2.0, atol=0.1), second
 
 
 def _six_classes(n_plates: int) -> ClassMap:
@@ -131,7 +117,7 @@ def test_the_sparse_per_plate_gradient_passes_the_taylor_test(cn18_evaluator):
     x = ev.k0 / SCALE * rng.uniform(0.7, 1.3, len(ev.k0))
     d = rng.uniform(-1.0, 1.0, len(x))
     _, J = ev.evaluate_with_gradient(x * SCALE, points, sparse=True)
-    _assert_taylor(lambda z: ev.evaluate(z * SCALE, points), x, d, (J @ d) * SCALE, h0=1.0)
+    assert_taylor(lambda z: ev.evaluate(z * SCALE, points), x, d, (J @ d) * SCALE, h0=1.0)
 
 
 def test_the_class_space_gradient_passes_the_taylor_test(cn18_evaluator):
@@ -142,7 +128,7 @@ def test_the_class_space_gradient_passes_the_taylor_test(cn18_evaluator):
     x, d = rng.uniform(60.0, 160.0, problem.n), rng.uniform(-1.0, 1.0, problem.n)
     dK = problem.evaluate(x, gradient=True).dK
     assert isinstance(dK, np.ndarray) and not problem.sparse_gradient
-    _assert_taylor(lambda z: problem.evaluate(z).K, x, d, dK @ d, h0=1.0)
+    assert_taylor(lambda z: problem.evaluate(z).K, x, d, dK @ d, h0=1.0)
 
 
 # ---- the methods read it as they read the dense one --------------------------------------------------------
