@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
+from track_energy import reduced_track_energy
 
 from padopt.dynamics.cases import UNIFORM, case_track, design_case, uniform_layout
 from padopt.dynamics.contact import load_rail_geometry
@@ -20,11 +21,9 @@ from padopt.dynamics.integrator import (
     BlockSolver,
     CondensedSolver,
     Newmark,
-    blocks_matvec2,
     chain_back,
     partition,
     reduce_chains,
-    sym_band_matvec2,
     widen,
 )
 from padopt.dynamics.irregularity import generate_profile, load_spectra
@@ -161,21 +160,7 @@ def test_undamped_track_conserves_energy_with_the_reduced_chains(small_track):
     solver = track_solver(tr, Newmark(1e-3), 3000.0, band=1)
     arrays, ch = solver.arrays, solver.chains
     nr = tr.n_rail_dof
-    Kp = partition(tr.K, nr, tr.info["slice_offset"])
-    Mr = arrays.rail_mass
-    Kr = widen(Kp.rail, Mr.shape[1])
-
-    def apply(band, blocks, coupling, x):
-        out = np.zeros_like(x)
-        sym_band_matvec2(band, x[:nr], 0 * band, x[:nr], out[:nr])
-        blocks_matvec2(blocks, x[nr:], 0 * blocks, x[nr:], ch.off, ch.ptr, out[nr:])
-        if coupling is not None:
-            np.add.at(out, ch.dof, coupling * x[nr + ch.row])
-            np.add.at(out[nr:], ch.row, coupling * x[ch.dof])
-        return out
-
-    def energy(u, v):
-        return 0.5 * u @ apply(Kr, ch.K, ch.k_value, u) + 0.5 * v @ apply(Mr, ch.M, None, v)
+    energy = reduced_track_energy(tr, arrays, ch)
 
     n = nr + ch.n
     u, v, a = np.zeros(n), np.zeros(n), np.zeros(n)

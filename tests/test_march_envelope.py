@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from track_energy import reduced_track_energy
 
 from padopt.dynamics.cases import case_track, design_case
 from padopt.dynamics.coupled import prepare, track_solver
@@ -14,10 +15,6 @@ from padopt.dynamics.envelope import chains_advance, envelope_solve, envelope_so
 from padopt.dynamics.integrator import (
     Newmark,
     band_solve_window,
-    blocks_matvec2,
-    partition,
-    sym_band_matvec2,
-    widen,
 )
 from padopt.dynamics.march import newmark_advance, newmark_coefficients
 from padopt.dynamics.track import build_track, load_track_dynamics
@@ -82,19 +79,7 @@ def test_undamped_track_conserves_energy_with_the_envelope_kernels():
     solver = track_solver(tr, Newmark(1e-3), 3000.0, band=1)
     arrays, ch, env = solver.arrays, solver.chains, solver.envelope
     nr = tr.n_rail_dof
-    Kr = widen(partition(tr.K, nr, tr.info["slice_offset"]).rail, arrays.rail_mass.shape[1])
-
-    def apply(band, blocks, coupling, x):
-        out = np.zeros_like(x)
-        sym_band_matvec2(band, x[:nr], 0 * band, x[:nr], out[:nr])
-        blocks_matvec2(blocks, x[nr:], 0 * blocks, x[nr:], ch.off, ch.ptr, out[nr:])
-        if coupling is not None:
-            np.add.at(out, ch.dof, coupling * x[nr + ch.row])
-            np.add.at(out[nr:], ch.row, coupling * x[ch.dof])
-        return out
-
-    def energy(u, v):
-        return 0.5 * u @ apply(Kr, ch.K, ch.k_value, u) + 0.5 * v @ apply(arrays.rail_mass, ch.M, None, v)
+    energy = reduced_track_energy(tr, arrays, ch)
 
     u_r, v_r, a_r = np.zeros(nr), np.zeros(nr), np.zeros(nr)
     u_c, v_c, yc = np.zeros(ch.n), np.zeros(ch.n), np.zeros(ch.n)
