@@ -224,6 +224,7 @@ class RowCondensation:
         m = np.diff(ptr)
         self.schur_ptr = np.concatenate([[0], np.cumsum(m * m)]).astype(np.int64)
         self.schur = np.zeros(int(self.schur_ptr[-1]))
+        self.longest_chain = int(np.diff(starts).max(initial=1))
         entry_chain = np.searchsorted(starts, np.arange(pad_map.shape[0]) // width, side="right") - 1
         by_plate = pad_map.tocsc()
         self.plate_chain_ptr = by_plate.indptr
@@ -251,7 +252,7 @@ class RowCondensation:
                                self.starts, self.width, which, band)
         self.k_before = None  # until this call succeeds
         info = _update_rows_schur(band.reshape(-1, self.width), self.starts, self.ptr, self.row, which, self.schur, self.schur_ptr,
-                                  int(np.diff(self.starts).max(initial=1)))
+                                  self.longest_chain)
         if info < 0:
             j = -1 - info
             raise SingularChain(int(np.searchsorted(self.starts, j, side="right") - 1), j)

@@ -250,7 +250,10 @@ class Problem:
 
     def penalised(self, x) -> float:
         """Exact objective plus PENALTY times the worst constraint violation (the merit of the searches)."""
-        K = self.evaluate(x).K
+        return self.penalised_at(self.evaluate(x).K)
+
+    def penalised_at(self, K) -> float:
+        """`penalised` of the stiffness K (N/m) at the points."""
         margins = self.margins(K)
         return self.objective_value(K, margins) + PENALTY * violation(margins)
 
@@ -266,11 +269,7 @@ class Problem:
             Ks = [self.evaluator.evaluate(x * SCALE, self.points) for x in xs]
         self.n_evaluations += len(xs)
         self.evaluation_s += time.perf_counter() - t0
-        out = []
-        for K in Ks:
-            margins = self.margins(K)
-            out.append(self.objective_value(K, margins) + PENALTY * violation(margins))
-        return out
+        return [self.penalised_at(K) for K in Ks]
 
     def margins(self, K) -> dict:
         """Per constraint family: the limit, the worst value, margin = limit - worst (>= 0 met) and where."""
