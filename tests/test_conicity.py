@@ -62,3 +62,10 @@ def test_the_cli_prints_the_conicity_and_writes_the_plot(tmp_path):
 def test_bad_conicity_input_exits_2_naming_it(args, named):
     res = _cli(*args)
     assert res.returncode == 2 and named in res.stderr and "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize("argument", ["amplitude_m", "gauge_m", "back_to_back_m", "inclination"])
+def test_a_nan_argument_is_refused_by_its_own_name(argument):
+    from padopt.errors import InputError
+    with pytest.raises(InputError, match=argument):
+        conicity("wheel_lma", "rail_cn60", **{argument: float("nan")})

@@ -48,12 +48,13 @@ def conicity(wheel: str, rail: str, amplitude_m: float = 3e-3, gauge_m: float = 
              inclination: float = 1.0 / 40.0, r0_m: float = 0.43) -> Conicity:
     """The equivalent conicity of profile `wheel` on rail `rail` (packaged names or CSV files,
     docs/profiles.md) at the lateral amplitude (m), track gauge and wheelset back-to-back (m), rail cant."""
-    checks = (("amplitude", 0.0 < amplitude_m <= 0.012, "0-12 mm"), ("gauge", 1.38 <= gauge_m <= 1.50, "1380-1500 mm"),
-              ("back-to-back", 1.30 <= back_to_back_m <= 1.40, "1300-1400 mm"),
-              ("inclination", 0.0 <= inclination <= 0.1, "0-1:10"))
-    for name, ok, span in checks:
-        if not ok or not np.isfinite([amplitude_m, gauge_m, back_to_back_m, inclination]).all():
-            raise InputError(f"must lie in {span}", entry=f"--{name}")
+    checks = (("amplitude_m", amplitude_m, 0.0 < amplitude_m <= 0.012, "(0, 0.012] m"),
+              ("gauge_m", gauge_m, 1.38 <= gauge_m <= 1.50, "[1.38, 1.50] m"),
+              ("back_to_back_m", back_to_back_m, 1.30 <= back_to_back_m <= 1.40, "[1.30, 1.40] m"),
+              ("inclination", inclination, 0.0 <= inclination <= 0.1, "[0, 0.1] (tan)"))
+    for name, value, ok, span in checks:  # NaN fails every comparison, so it is refused by its own name
+        if not ok:
+            raise InputError(f"must lie in {span}, got {value!r}", entry=name)
     ws = Wheelset(load_profile(wheel, kind="wheel"), back_to_back_m=back_to_back_m, nominal_radius_m=r0_m)
     track = plain_track(load_profile(rail, kind="rail"), inclination=inclination, gauge_m=gauge_m)
     reach = max(Y_MIN_REACH_M, amplitude_m + Y_MARGIN_M)
