@@ -89,7 +89,7 @@ def test_a_class_map_reading_some_plates_only_gets_only_their_columns(cn18_evalu
     ev = cn18_evaluator
     problem = continuous_problem(ev, Settings())
     x = np.random.default_rng(3).uniform(60.0, 160.0, problem.n)
-    dK = problem.evaluate(x, gradient=True, sparse=True).dK
+    dK = problem.evaluate(x, gradient=True, sparse=True, kept_only=False).dK
     k = problem.moduli(x)
     _, full = ev.evaluate_with_gradient(k, problem.points)
     plates = design_plates(ev.layout)
@@ -140,7 +140,7 @@ def test_the_methods_give_the_same_rows_and_aggregates_from_the_sparse_gradient(
 
     problem = continuous_problem(cn18_evaluator, Settings())
     x = np.random.default_rng(6).uniform(60.0, 160.0, problem.n)
-    sparse = problem.evaluate(x, gradient=True, sparse=True)
+    sparse = problem.evaluate(x, gradient=True, sparse=True, kept_only=False)  # the whole window
     dense = problem.evaluate(x, gradient=True)
     a_sparse = smooth_aggregates(problem, x, 300.0)
     monkeypatch.setattr(problem_module, "SPARSE_FROM", 10**9)

@@ -130,7 +130,7 @@ def _worst(aggregates: list[Aggregate], rho: float) -> Aggregate:
 def smooth_aggregates(problem: Problem, x, rho: float) -> SmoothProblem:
     """The objective and every constraint family as smooth aggregates (constraints <= 0) with x-gradients;
     the objective is its family's aggregate at limit 0 (or the rms deviation)."""
-    e = problem.evaluate(x, gradient=True, sparse=problem.sparse_gradient)
+    e = problem.evaluate(x, gradient=True, sparse=problem.sparse_gradient, kept_only=False)
     t = _Terms(problem.deviation(e.K), rows_divided(e.dK, problem.K_plain), np.log(e.K), rows_divided(e.dK, e.K))
     constraints = tuple(a for family in FAMILIES
                         for a in SMOOTH_FAMILIES[family](problem, t, _smooth_limit(problem, family), rho))
@@ -317,7 +317,8 @@ class _WorkingSetFunctions:
         if self._last is None or self._last[0] != key:
             p = self.problem
             x, a, t, slack = self.split(np.asarray(z, float))
-            e = p.evaluate(x, gradient=True, sparse=p.sparse_gradient)
+            # every entry of the window: SLSQP's rows are dense, fewer entries would not make them cheaper
+            e = p.evaluate(x, gradient=True, sparse=p.sparse_gradient, kept_only=False)
             dev, logK = p.deviation(e.K), np.log(e.K)
             ddev, dlog = rows_divided(e.dK, p.K_plain), rows_divided(e.dK, e.K)
             g = row_values(self.rows, dev, logK, a, t)[self.working] - self.on_slack * slack

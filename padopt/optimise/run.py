@@ -374,7 +374,9 @@ def optimise(evaluator: Evaluator, method: str = "convex", settings: Settings | 
                "objective_value": head["objective_value"], "feasible": head["feasible"], "margins": head["margins"],
                "continuous": {"objective_value": cont.problem.objective_value(K1), "margins": cont.problem.margins(K1),
                               "message": cont.result.message, "evaluations": cont.problem.n_evaluations,
-                              "evaluation_s": cont.problem.evaluation_s, "wall_s": cont.wall_s},
+                              "evaluation_s": cont.problem.evaluation_s, "wall_s": cont.wall_s,
+                              "gradient_entries": cont.problem.gradient_entries,
+                              "gradient_truncation": cont.problem.gradient_truncation},
                "iterations": {"continuous": cont.result.iterations, **final.iterations},
                "evaluations": cont.problem.n_evaluations + final.evaluations, "classes": head["classes"]}
     relaxed = None
