@@ -334,6 +334,37 @@ def test_an_infeasible_problem_gets_the_tightest_band_it_can_meet(stiff_evaluato
     assert study.relaxed.summary["settings"]["band"] == t["band"]
 
 
+def test_with_a_band_limit_the_tightest_limits_take_two_class_designs(stiff_evaluator, monkeypatch):
+    """Minimising the max deviation under the smallest ratio gives the design at the relaxed limits itself
+    (its band is its own max deviation rounded up): the search is the ratio's design and the band's, with
+    no third design under both limits, and the relaxed design carries the band limit and meets it."""
+    from padopt.optimise import run
+
+    calls = []
+    design = run.design_classes
+    monkeypatch.setattr(run, "design_classes", lambda ev, st, *a, **k: calls.append(st.objective) or design(ev, st, *a, **k))
+    s = Settings(band=0.10, max_classes=1, min_run=1, grid_lo=20.0, grid_hi=30.0)
+    r = run.tightest_limits(stiff_evaluator, s, np.full(len(design_plates(stiff_evaluator.layout)), 25.0), "convex")
+    assert calls == ["ratio", "maxdev"]
+    assert r.feasible and r.settings.band is not None and r.settings.band > s.band
+    assert feasible(r.design.problem.margins(r.design.problem.evaluate(r.design.values).K))
+
+
+def test_the_study_s_shared_full_model_re_checks_as_a_model_of_the_binding_points_alone(stiff_problem):
+    """One full model with every point of the problem as a node serves each re-check of a study: its
+    margins at the binding points equal those of a model meshed for those points only, to the meshes'
+    difference (1e-8), for two designs, and it is built once."""
+    from padopt.optimise.run import StudyFullModel
+
+    problem = stiff_problem[0]
+    shared = StudyFullModel(problem)
+    for x in (np.full(problem.n, 60.0), np.full(problem.n, 90.0)):
+        alone, read = verification(problem, x), verification(problem, x, full_model=shared)
+        for family, margin in alone.margins_full.items():
+            assert read.margins_full[family]["worst"] == pytest.approx(margin["worst"], rel=1e-8)
+    assert shared.model() is shared.model()
+
+
 def test_the_workflow_writes_every_file_of_the_design_and_the_relaxed_design(tmp_path, stiff_layout):
     s = Settings(band=0.10, max_classes=1, min_run=1, grid_lo=20.0, grid_hi=30.0)
     study = optimise_to_folder(stiff_layout[0], "convex", s, tmp_path, full_check=False)

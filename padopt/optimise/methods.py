@@ -535,7 +535,10 @@ class _Stiffness(ca.Callback):
         return ca.Sparsity.dense(len(self.problem.points), 1)
 
     def eval(self, arg):
-        return [self.problem.evaluate(np.array(arg[0]).ravel()).K / K_SCALE]
+        # the gradient with the value: IPOPT asks for the Jacobian at almost every point whose values it asks
+        # for, and one gradient evaluation (which holds K) costs less than a value and a gradient apart
+        p = self.problem
+        return [p.evaluate(np.array(arg[0]).ravel(), gradient=True, sparse=p.sparse_gradient).K / K_SCALE]
 
     def has_jacobian(self):
         return True

@@ -171,9 +171,28 @@ def design_classes(evaluator: Evaluator, settings: Settings, x_continuous, metho
     return warm if warm.problem.penalised(warm.values) < best.problem.penalised(best.values) - 1e-12 else best
 
 
-def verification(problem: Problem, x, n_band: int = 40, n_pairs: int = 10) -> FullCheck:
+class StudyFullModel:
+    """The full-resolution model of one study, built on first use with every point of the problem as a
+    mesh node, so that each re-check of the study (the relaxed design's, its loosened limits', the final
+    design's) reads its binding points from one model (the construction is most of a re-check's time)."""
+
+    def __init__(self, problem: Problem):
+        self.layout = problem.layout
+        o = problem.evaluator.model.outputs
+        self.points = [(o.rail_names[o.rail[i]], float(o.x[i])) for i in problem.evaluator.point_output[problem.points]]
+        self._model: FullModel | None = None
+
+    def model(self) -> FullModel:
+        if self._model is None:
+            self._model = FullModel(self.layout, points=self.points)
+        return self._model
+
+
+def verification(problem: Problem, x, n_band: int = 40, n_pairs: int = 10,
+                 full_model: StudyFullModel | None = None) -> FullCheck:
     """Recompute the constraints with the full-resolution model at the binding points: the worst band
-    points, each rail's max and min, the worst inner/stock pairs."""
+    points, each rail's max and min, the worst inner/stock pairs. full_model: the study's shared model
+    (its points must be the problem's); without it a model with the binding points as nodes is built."""
     t0 = time.perf_counter()
     K = problem.evaluate(x).K.copy()
     pick = set(np.argsort(-np.abs(problem.deviation(K)))[:n_band].tolist())
@@ -185,7 +204,7 @@ def verification(problem: Problem, x, n_band: int = 40, n_pairs: int = 10) -> Fu
     pick = sorted(pick)
     o = problem.evaluator.model.outputs
     points = [(o.rail_names[o.rail[i]], float(o.x[i])) for i in problem.evaluator.point_output[problem.points[pick]]]
-    full = FullModel(problem.layout, points=points)
+    full = FullModel(problem.layout, points=points) if full_model is None else full_model.model()
     K_full = K.copy()
     K_full[pick] = 1.0 / np.asarray(full.compliance(problem.moduli(x), points))
     margins = problem.margins(K_full)
@@ -240,9 +259,11 @@ def _searched_limits(evaluator, settings, x_continuous, method, say, max_tries) 
     d = design_classes(evaluator, replace(settings, band=None, ratio_max=ratio, objective="maxdev"),
                        x_continuous, method, say)
     band = rounded_limits(d.problem, d.values, replace(settings, ratio_max=ratio)).band
-    if settings.band is None and settings.objective == "maxdev" and _meets(d):
-        # the design just found is the design at these limits (the same settings): no re-run
-        return _Candidate(Limits(band, ratio), Relaxation(d.problem.settings, d, True))
+    if settings.objective == "maxdev" and _meets(d):
+        # the design just found minimises the max deviation under that ratio: it is the design at these limits
+        # (a band limit at its own rounded-up max deviation does not bind), so no re-run
+        limits = replace(settings, band=None if settings.band is None else band, ratio_max=ratio)
+        return _Candidate(Limits(band, ratio), Relaxation(limits, d, True))
     for _ in range(max_tries):
         relaxed = replace(settings, band=None if settings.band is None else band, ratio_max=ratio)
         d = design_classes(evaluator, relaxed, x_continuous, method, say)
@@ -277,11 +298,13 @@ class ConfirmedLimits:
     steps: int
 
 
-def confirm_limits_with_full_model(problem: Problem, x, settings: Settings, max_steps: int = 3) -> ConfirmedLimits:
+def confirm_limits_with_full_model(problem: Problem, x, settings: Settings, max_steps: int = 3,
+                                   full_model: StudyFullModel | None = None) -> ConfirmedLimits:
     """Re-check a design at its (rounded) limits with the full-resolution model; where the full model misses
     a limit (by the reduced model's error, about 0.1 %), loosen that limit by one step (BAND_STEP,
     RATIO_STEP) with the design unchanged, at most max_steps times."""
-    check = verification(problem, x)
+    full_model = full_model or StudyFullModel(problem)
+    check = verification(problem, x, full_model=full_model)
     steps = 0
     while not check.feasible_full and steps < max_steps:
         m = check.margins_full
@@ -290,18 +313,19 @@ def confirm_limits_with_full_model(problem: Problem, x, settings: Settings, max_
         band = None if settings.band is None else round(settings.band + BAND_STEP * band_short, 6)
         settings = replace(settings, band=band, ratio_max=round(settings.ratio_max + RATIO_STEP * ratio_short, 6))
         problem = problem.with_settings(settings)
-        check = verification(problem, x)
+        check = verification(problem, x, full_model=full_model)
         steps += 1
     return ConfirmedLimits(check, settings, steps)
 
 
 def relaxation_stage(evaluator: Evaluator, settings: Settings, x_continuous, method: str, best: ClassDesign,
-                     full_check: bool = True, progress=None) -> Relaxation:
+                     full_check: bool = True, progress=None, full_model: StudyFullModel | None = None) -> Relaxation:
     """The tightest limits and their design, confirmed (and loosened where needed) by the full model if
-    full_check."""
+    full_check (full_model: the study's shared full model)."""
     r = tightest_limits(evaluator, settings, x_continuous, method, progress, best=best)
     if full_check:
-        confirmed = confirm_limits_with_full_model(r.design.problem, r.design.values, r.settings)
+        confirmed = confirm_limits_with_full_model(r.design.problem, r.design.values, r.settings,
+                                                   full_model=full_model)
         d = r.design
         if confirmed.steps:
             d = replace(d, problem=class_problem(evaluator, confirmed.settings, d.runs))
@@ -380,19 +404,20 @@ def optimise(evaluator: Evaluator, method: str = "convex", settings: Settings | 
                "iterations": {"continuous": cont.result.iterations, **final.iterations},
                "evaluations": cont.problem.n_evaluations + final.evaluations, "classes": head["classes"]}
     relaxed = None
+    shared = StudyFullModel(final.problem)  # built at the first re-check, read by every later one
     if not head["feasible"]:
         summary["infeasible_report"] = _infeasible_report(head["margins"])
         if relax:
             say(f"{method}: infeasible; searching the tightest feasible band and ratio")
             t_stage = time.perf_counter()
-            r = relaxation_stage(evaluator, settings, cont.result.x, method, final, full_check, say)
+            r = relaxation_stage(evaluator, settings, cont.result.x, method, final, full_check, say, shared)
             design_r = to_design(r.design.runs, r.design.values, f"{design.name}-relaxed", r.settings)
             summary["tightest_feasible"] = entry = _relaxed_entry(evaluator, r, design_r)
             relaxed = OptimisedDesign(design_r, {"method": method, "settings": asdict(r.settings), **entry})
             stages["tightest_feasible"] = time.perf_counter() - t_stage
     if full_check:
         say(f"{method}: re-checking the binding points with the full-resolution model")
-        summary["full_check"] = asdict(verification(final.problem, final.values))
+        summary["full_check"] = asdict(verification(final.problem, final.values, full_model=shared))
         stages["full_check"] = summary["full_check"]["wall_s"]
     summary["wall_s"] = time.perf_counter() - t0
     summary["wall_s_by_stage"] = stages
