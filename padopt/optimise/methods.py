@@ -705,6 +705,15 @@ def solve_casadi(problem: Problem, x0, max_iterations: int = 150, progress=None,
 
 # ---- sequential convex programming ------------------------------------------------------------------------
 STEP_VIOLATION_TOL = 1e-6  # relative constraint violation under which a small step certifies convergence
+# Clarabel on the step problems. QDLDL: measured 5x faster than the supernodal default (2 cores). Gap and
+# feasibility tolerances 1e-6 (default 1e-8) and no equilibration: the step is only a proposal that the exact
+# merit test accepts or not, and the method stops on a predicted improvement of 1e-3 of the merit, so a step
+# solved to 1e-6 is 1000 times finer than it needs. On cn18's continuous stage this takes the interior-point
+# iterations per step from 32-67 to 14-25 (total 2.5 -> 1.3 s) and the optimum moves by 3e-7 in the objective
+# (0.0451772 -> 0.0451775, within the stopping tolerance of 4.5e-5); equilibration on, the same tolerances
+# took 21-33 iterations.
+CLARABEL_SETTINGS = {"direct_solve_method": "qdldl", "equilibrate_enable": False, "tol_gap_abs": 1e-6,
+                     "tol_gap_rel": 1e-6, "tol_feas": 1e-6}
 
 
 @dataclass(frozen=True)
@@ -880,12 +889,11 @@ def _solve_step(step: StepRows, x, reg: Regularisation):
     fl, fu = np.isfinite(lb), np.isfinite(ub)
     cons = [step.G @ z <= step.h, step.E @ z == 0, z[np.nonzero(fl)[0]] >= lb[fl], z[np.nonzero(fu)[0]] <= ub[fu]]
     prob = cp.Problem(cp.Minimize(obj), cons)
-    # QDLDL: measured 5x faster than the supernodal default on these step problems (2 cores). An inaccurate
-    # solve (cvxpy warns, status optimal_inaccurate) is not an error here: the caller keeps a step only if
+    # An inaccurate solve (cvxpy warns, status optimal_inaccurate) is not an error here: the caller keeps a step only if
     # the exact merit improves; the status is counted and reported instead of printed.
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-        prob.solve(solver=cp.CLARABEL, direct_solve_method="qdldl")
+        prob.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
     return prob, z
 
 
