@@ -69,6 +69,19 @@ def element_entries(dofs: np.ndarray, mats: np.ndarray) -> Coo:
                np.asarray(mats, float).reshape(len(dofs), -1).ravel())
 
 
+def nonzero_element_entries(dofs: np.ndarray, mats: np.ndarray) -> Coo:
+    """The entries of `element_entries(dofs, mats)` without the exact zeros of mats, in the same order.
+    Assembled, they give the same matrix (a zero adds nothing to a sum); they only make less data to join
+    and convert: a 3-D beam's 12 x 12 global matrix is at least half exact zeros (its in-plane and vertical
+    DOFs do not couple), about 70 % on a beam along a global axis."""
+    dofs = np.asarray(dofs, np.int64)
+    n, k = dofs.shape
+    flat = np.asarray(mats, float).reshape(n, k * k)
+    element, position = np.nonzero(flat)  # row-major, so element by element and row-major within one
+    row, col = np.divmod(position, k)
+    return Coo(dofs[element, row], dofs[element, col], flat[element, position])
+
+
 def beam_element_dofs(node_w_dofs: np.ndarray) -> np.ndarray:
     """(n - 1, 4) element DOFs (w1, t1, w2, t2) of a beam whose nodes have the w-DOFs node_w_dofs (the
     rotation is the next DOF)."""

@@ -1,6 +1,7 @@
 """The full-resolution static track model, the accuracy yardstick for the reduced model: every rail, base
 plate and sleeper a 3-D two-node Timoshenko beam on a fine mesh, pads and ballast as lumped springs, one
-sparse factorisation per design, unit vertical loads at rail nodes solved in batches. A distributed rail
+sparse factorisation per design, of only the block of the stiffness that the vertical loads at rail nodes
+couple to, and the compliance at each load from a sparse forward sweep of the factor. A distributed rail
 seat (assumption A16, padopt.fe.seats) is lumped like the pads: a spring k/L times its trapezoidal tributary
 length from every rail node under the seat, on a finer rail mesh there, to the plate node under the rail.
 
@@ -14,9 +15,11 @@ from dataclasses import astuple, dataclass
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from numba import njit
+from scipy.sparse.csgraph import connected_components
 
 from padopt.errors import InputError
-from padopt.fe.assembly import Coo, element_entries, spring_entries
+from padopt.fe.assembly import Coo, element_entries, nonzero_element_entries, spring_entries
 from padopt.fe.elements import rotation_3d, timoshenko_beam_3d
 from padopt.fe.mesh import TOL, merge, sleeper_stations, subdivide
 from padopt.fe.seats import seat_pieces
@@ -110,6 +113,88 @@ def node_dofs(nodes: np.ndarray) -> np.ndarray:
     return 6 * np.asarray(nodes, np.int64)[:, None] + np.arange(6)
 
 
+def beam_entries(first: np.ndarray, second: np.ndarray, xy1: np.ndarray, xy2: np.ndarray,
+                 props: dict[str, np.ndarray]) -> Coo:
+    """COO entries (N/m, N, N m/rad) of 3-D beams from node first[i] at xy1[i] to node second[i] at xy2[i]
+    (m), properties one per element, without the exact zeros of the element matrices; built _CHUNK
+    elements at a time to bound the temporary (n, 12, 12) arrays."""
+    parts = []
+    for a in range(0, len(first), _CHUNK):
+        s = slice(a, a + _CHUNK)
+        ke = global_beam_stiffness(xy1[s], xy2[s], {k: v[s] for k, v in props.items()})
+        dofs = np.concatenate([node_dofs(first[s]), node_dofs(second[s])], axis=1)
+        parts.append(nonzero_element_entries(dofs, ke))
+    return Coo.join(parts)
+
+
+def coupled_dofs(K: sp.spmatrix, dofs: np.ndarray) -> np.ndarray:
+    """Sorted DOF numbers of the connected components of the (symmetric) pattern of K that hold any of
+    dofs. K is block diagonal in these and the rest, so loads at dofs move only these: on cn18 about 38 %
+    of the DOFs (the vertical ones, without the plates' and sleepers' decoupled torsion)."""
+    _, label = connected_components(K, directed=False)
+    return np.flatnonzero(np.isin(label, label[dofs]))
+
+
+@njit(cache=True, nogil=True)
+def _lower_inverse_diagonal(indptr, indices, data, pivots, start):
+    """y^T D^-1 y with L y = e_p for each p in start, where L (CSC, unit diagonal, rows in any order within
+    a column) and D = diag(pivots) factor a symmetric matrix A = L D L^T: (A^-1)[p, p] in the factor's
+    order. y is zero above p and outside the reach of p in L's graph, so only the columns of its nonzero
+    entries are visited (about 1,200 of 280,000 on cn18), and the sum has positive terms only."""
+    n = len(indptr) - 1
+    y = np.zeros(n)
+    out = np.empty(len(start))
+    for r in range(len(start)):
+        p = start[r]
+        y[p:] = 0.0
+        y[p] = 1.0
+        total = 0.0
+        for j in range(p, n):
+            yj = y[j]
+            if yj != 0.0:
+                total += yj * yj / pivots[j]
+                for q in range(indptr[j], indptr[j + 1]):
+                    i = indices[q]
+                    if i > j:
+                        y[i] -= data[q] * yj
+        out[r] = total
+    return out
+
+
+def superlu_inverse_diagonal(lu: spla.SuperLU, dofs: np.ndarray) -> np.ndarray:
+    """(A^-1)[d, d] at dofs of the matrix A factored in lu, by dense forward and back solves of unit loads."""
+    rhs = np.zeros((lu.shape[0], len(dofs)), order="F")
+    rhs[dofs, np.arange(len(dofs))] = 1.0
+    return lu.solve(rhs)[dofs, np.arange(len(dofs))]
+
+
+def inverse_diagonal(lu: spla.SuperLU, dofs: np.ndarray, symmetric: bool, batch: int,
+                     progress: Callable[[int, int], None] | None = None) -> np.ndarray:
+    """(A^-1)[d, d] at dofs of the matrix A factored in lu (for a stiffness in N/m: the compliance in m/N
+    under a unit load at each DOF), batch DOFs at a time, progress(done, total) after each batch.
+
+    A symmetric matrix factored with symmetric pivots (perm_r == perm_c) has U = D L^T, so one sparse
+    forward sweep per DOF gives the entry (`_lower_inverse_diagonal`): 0.04 s for 56 DOFs on cn18, with the
+    copy of L, against 0.55 s for SuperLU's dense forward and back solves of the unit loads, which remain
+    for any other factor."""
+    if symmetric and np.array_equal(lu.perm_r, lu.perm_c):
+        L, pivots = lu.L, lu.U.diagonal()
+        perm = lu.perm_r
+
+        def diagonal(d):
+            return _lower_inverse_diagonal(L.indptr, L.indices, L.data, pivots, perm[d])
+    else:
+        def diagonal(d):
+            return superlu_inverse_diagonal(lu, d)
+    out = np.empty(len(dofs))
+    for a in range(0, len(dofs), batch):
+        d = dofs[a:a + batch]
+        out[a:a + len(d)] = diagonal(d)
+        if progress is not None:
+            progress(a + len(d), len(dofs))
+    return out
+
+
 @dataclass
 class _RailMesh:
     x: np.ndarray  # m, node stations
@@ -137,12 +222,14 @@ class FullModel:
         self._fixed: list[Coo] = []
         self._pad: list[Coo] = []  # unit pad springs; values scaled per design by the plate's modulus
         self._pad_plate: list[np.ndarray] = []
+        self._beams: list[tuple] = []  # (first nodes, second nodes, xy1, xy2, props) per member
         extra = {}
         for name, x in points:
             extra.setdefault(name, []).append(float(x))
         self._build_rails(extra, rail_element)
         self._build_sleepers(plate_element, sleeper_element)
         self._build_spacers()
+        self._fixed.append(self._beam_entries())
         self.xy = np.concatenate(self._xy)
         self.n_dof = 6 * self.n_nodes
         self.k_fixed = Coo.join(self._fixed).csc(self.n_dof)
@@ -167,14 +254,21 @@ class FullModel:
         return ids
 
     def _add_beams(self, nodes: np.ndarray, xy: np.ndarray, props: dict) -> None:
-        """Beam elements between consecutive nodes (coordinates xy), properties per element."""
+        """Beam elements between consecutive nodes (coordinates xy, m), properties scalar or per element.
+        Only recorded here: `_beam_entries` builds every member's elements in one vectorised pass, as one
+        small pass per plate and sleeper (about 640 on cn18) cost more in per-call overhead than in work."""
+        nodes, xy = np.asarray(nodes, np.int64), np.asarray(xy, float)
         ne = len(nodes) - 1
-        full = {k: np.broadcast_to(np.asarray(v, float), (ne,)) for k, v in props.items()}
-        for a in range(0, ne, _CHUNK):
-            s = slice(a, min(a + _CHUNK, ne))
-            ke = global_beam_stiffness(xy[:-1][s], xy[1:][s], {k: v[s] for k, v in full.items()})
-            dofs = np.concatenate([node_dofs(nodes[:-1][s]), node_dofs(nodes[1:][s])], axis=1)
-            self._fixed.append(element_entries(dofs, ke))
+        self._beams.append((nodes[:-1], nodes[1:], xy[:-1], xy[1:],
+                            {k: np.broadcast_to(np.asarray(v, float), (ne,)) for k, v in props.items()}))
+
+    def _beam_entries(self) -> Coo:
+        """The COO entries of all recorded beams (zeros dropped)."""
+        if not self._beams:
+            return Coo.join([])
+        first, second, xy1, xy2 = (np.concatenate([b[i] for b in self._beams]) for i in range(4))
+        props = {k: np.concatenate([b[4][k] for b in self._beams]) for k in self._beams[0][4]}
+        return beam_entries(first, second, xy1, xy2, props)
 
     # ---- rails -----------------------------------------------------------------------------------------
     def _build_rails(self, extra: dict[str, list[float]], max_len: float) -> None:
@@ -363,7 +457,9 @@ class FullModel:
 
     def factor(self, pad_moduli=None):
         """Sparse LU of the stiffness (COLAMD fill-reducing column order, diagonal pivots preferred)."""
-        K = self.stiffness(pad_moduli)
+        return self._lu(self.stiffness(pad_moduli))
+
+    def _lu(self, K: sp.csc_matrix) -> spla.SuperLU:
         try:
             return spla.splu(K, permc_spec="COLAMD", diag_pivot_thresh=0.0,
                              options={"SymmetricMode": True})
@@ -372,18 +468,18 @@ class FullModel:
 
     def compliance(self, pad_moduli, points: Sequence[tuple[str, float]], batch: int = 256,
                    progress: Callable[[int, int], None] | None = None) -> np.ndarray:
-        """Vertical compliance (m/N) at rail points (rail name, x in m): displacement under a unit load."""
+        """Vertical compliance (m/N) at rail points (rail name, x in m): displacement under a unit load.
+
+        Only the block of the stiffness coupled to the loaded DOFs is factored: the decoupled rest (the
+        in-plane DOFs, the plates' and sleepers' torsion) carries no part of a vertical load, and leaving it
+        out cuts the factor from 0.8 s to 0.35 s on cn18. (A singular decoupled block is therefore not
+        reported here; `factor` still factors the whole stiffness.)"""
         dofs = np.array([6 * self.node_of(n, x) + W for n, x in points], np.int64)
-        lu = self.factor(pad_moduli)
-        out = np.empty(len(dofs))
-        for a in range(0, len(dofs), batch):
-            d = dofs[a:a + batch]
-            rhs = np.zeros((self.n_dof, len(d)), order="F")
-            rhs[d, np.arange(len(d))] = 1.0
-            out[a:a + len(d)] = lu.solve(rhs)[d, np.arange(len(d))]
-            if progress is not None:
-                progress(a + len(d), len(dofs))
-        return out
+        K = self.stiffness(pad_moduli)
+        block = coupled_dofs(K, dofs)
+        if len(block) < self.n_dof:
+            K, dofs = K[block][:, block].tocsc(), np.searchsorted(block, dofs)
+        return inverse_diagonal(self._lu(K), dofs, True, batch, progress)  # stiffness() is symmetric
 
 
 def full_compliance(layout: Layout, pad_moduli, points: Sequence[tuple[str, float]], batch: int = 256,
