@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
@@ -32,9 +33,12 @@ from padopt.optimise.classes import (
 )
 from padopt.optimise.methods import METHODS, MethodResult, solve_global
 from padopt.optimise.problem import NEVER_BINDS, SCALE, Problem, Settings, feasible, misses
-from padopt.optimise.search import search_runs
+from padopt.optimise.search import SEARCH_WORKERS, SearchResult, search_runs
 from padopt.optimise.segment import snap_to_grid
 
+# the methods whose class-value solve may run on a second thread (design_classes' two starts side by side):
+# IPOPT calls back into Python through casadi from its own solver loop, so casadi's starts run one after another
+THREAD_SAFE_METHODS = ("scipy", "convex")
 BAND_STEP = 0.005  # relaxed band limits are multiples of this (0.5 %)
 RATIO_STEP = 0.01  # relaxed ratio limits are multiples of this
 
@@ -158,14 +162,30 @@ def design_classes(evaluator: Evaluator, settings: Settings, x_continuous, metho
     """The discrete step: class_stage then local_search. With second_start (and more than one class): also
     the design for one class fewer with one more class placed by the local search's relocation step (the
     warm start of studies/pareto_classes.py); the better of the two by the merit (Problem.penalised)."""
-    start = class_stage(evaluator, settings, x_continuous, method, progress, global_search)
-    best = local_search(evaluator, settings, start, x_continuous)
+    def first_start() -> ClassDesign:
+        start = class_stage(evaluator, settings, x_continuous, method, progress, global_search)
+        return local_search(evaluator, settings, start, x_continuous)
+
     if not second_start or settings.max_classes < 2:
-        return best
+        return first_start()
+
+    def warm_start() -> tuple[ClassDesign, SearchResult]:
+        fewer = design_classes(evaluator, replace(settings, max_classes=settings.max_classes - 1), x_continuous,
+                               method, None, global_search)
+        return fewer, search_runs(evaluator, settings, fewer.runs, fewer.values, x_continuous=x_continuous,
+                                  free_runs=1)
+
     (progress or _quiet)(f"{method}: second start from {settings.max_classes - 1} classes and one placed freely")
-    fewer = design_classes(evaluator, replace(settings, max_classes=settings.max_classes - 1), x_continuous, method,
-                           None, global_search)
-    found = search_runs(evaluator, settings, fewer.runs, fewer.values, x_continuous=x_continuous, free_runs=1)
+    if SEARCH_WORKERS > 1 and method in THREAD_SAFE_METHODS:
+        # the two starts side by side: each is a chain of evaluations with its own Problem, and the
+        # evaluator's kernels release the GIL; each start's path does not depend on the other (tested)
+        with ThreadPoolExecutor(2) as pool:
+            second = pool.submit(warm_start)
+            best = first_start()
+            fewer, found = second.result()
+    else:
+        best = first_start()
+        fewer, found = warm_start()
     warm = ClassDesign(found.runs, found.values, class_problem(evaluator, settings, found.runs), best.iterations,
                        best.evaluations + fewer.evaluations)
     return warm if warm.problem.penalised(warm.values) < best.problem.penalised(best.values) - 1e-12 else best
