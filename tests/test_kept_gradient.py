@@ -19,24 +19,30 @@ def problem_and_points(cn18_evaluator):
     return problem, x0, x1
 
 
-def test_the_kept_gradient_holds_a_quarter_of_the_window_or_less(problem_and_points):
+def test_the_kept_gradient_holds_under_a_third_of_the_window(problem_and_points):
     problem, x0, _ = problem_and_points
     kept = problem.evaluate(x0, gradient=True, sparse=True).dK
     window = problem.evaluate(x0, gradient=True, sparse=True, kept_only=False).dK
     assert kept.nnz <= 0.3 * window.nnz
 
 
-def test_every_entry_left_out_at_the_choosing_point_is_below_the_tolerance(problem_and_points):
-    problem, x0, _ = problem_and_points
-    K = problem.evaluate(x0).K
-    kept = problem.evaluate(x0, gradient=True, sparse=True).dK.toarray()
-    window = problem.evaluate(x0, gradient=True, sparse=True, kept_only=False).dK.toarray()
+def _influence(problem, x):
+    """|dK_ij| (grid_hi - grid_lo) / K_i over the whole window at x (dense)."""
+    window = problem.evaluate(x, gradient=True, sparse=True, kept_only=False).dK.toarray()
     span = problem.settings.grid_hi - problem.settings.grid_lo
-    influence = np.abs(window) * span / K[:, None]
-    left_out = (kept == 0.0) & (window != 0.0)
-    assert influence[left_out].max() < GRADIENT_TOLERANCE
-    assert influence[kept != 0.0].min() >= GRADIENT_TOLERANCE
-    assert np.array_equal(kept[kept != 0.0], window[kept != 0.0])
+    return np.abs(window) * span / problem.evaluate(x).K[:, None], window
+
+
+def test_the_kept_entries_are_those_reaching_the_tolerance_at_the_first_design_or_either_end_of_the_grid(
+        problem_and_points):
+    problem, x0, _ = problem_and_points
+    kept = problem.evaluate(x0, gradient=True, sparse=True).dK.toarray()
+    at_x0, window = _influence(problem, x0)
+    at_lo, _ = _influence(problem, np.full(problem.n, problem.settings.grid_lo))
+    at_hi, _ = _influence(problem, np.full(problem.n, problem.settings.grid_hi))
+    reaches = (np.maximum(np.maximum(at_x0, at_lo), at_hi) >= GRADIENT_TOLERANCE) & (window != 0.0)
+    assert np.array_equal(kept != 0.0, reaches)
+    assert np.array_equal(kept[reaches], window[reaches])
 
 
 def test_the_certificate_is_the_worst_linear_error_over_the_pads_whole_range(cn18_evaluator):
@@ -54,7 +60,7 @@ def test_the_certificate_is_the_worst_linear_error_over_the_pads_whole_range(cn1
     span = problem.settings.grid_hi - problem.settings.grid_lo
     worst = float((np.abs(window - kept).sum(axis=1) * span / K).max())
     assert problem.gradient_truncation == pytest.approx(max(worst, certificate_at_x0), rel=1e-12)
-    assert 0.0 < worst < 1e-3
+    assert 0.0 < worst < 3e-4  # 2.1e-4 here: a design 40 (kN/mm)/m from the choosing one at random
 
 
 def test_the_pattern_is_the_one_chosen_first(problem_and_points, cn18_evaluator):
@@ -93,7 +99,8 @@ def test_the_kept_gradient_passes_the_taylor_test(problem_and_points, cn18_evalu
 
 def test_ipopt_reaches_the_whole_windows_optimum_with_the_kept_entries(cn18_evaluator):
     """The continuous stage on cn18 by IPOPT: the same objective to 1e-6 and pads within 0.5 (kN/mm)/m
-    (a quarter of the 2 (kN/mm)/m grid step) as with every entry of the window."""
+    (a quarter of the 2 (kN/mm)/m grid step) as with every entry of the window, and the certificate over the
+    whole stage below 2e-4 (1.1e-4)."""
     settings = Settings()
     x_start = continuous_start(cn18_evaluator, settings)
     kept = continuous_problem(cn18_evaluator, settings)
@@ -103,3 +110,4 @@ def test_ipopt_reaches_the_whole_windows_optimum_with_the_kept_entries(cn18_eval
     Ka, Kb = kept.evaluate(a.x).K, whole.evaluate(b.x).K
     assert kept.objective_value(Ka) == pytest.approx(whole.objective_value(Kb), abs=1e-6)
     assert np.abs(a.x - b.x).max() <= 0.5
+    assert kept.gradient_truncation < 2e-4

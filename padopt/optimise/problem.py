@@ -55,12 +55,14 @@ NEVER_BINDS = 10.0  # a band or ratio limit that no design reaches (1000 %)
 # the points within the gradient window, so the matrix is banded and its memory linear in the track length
 SPARSE_FROM = 50
 # a sparse dK/dx leaves out the entries whose influence on the point's stiffness is below this even when the
-# pad crosses its whole range: |dK_i/dx_j| (grid_hi - grid_lo) / K_i < GRADIENT_TOLERANCE. On cn18 this keeps
-# 42,600 of the window's 173,400 entries, and the worst row's sum of left-out influences is 1.2e-5 (the
-# linear prediction of K_i over the whole range is off by at most that fraction): the continuous optimum is
-# the same to 1e-6 in the objective, and IPOPT and Clarabel factor a quarter of the entries. The values and
-# the exact K are never truncated; only the derivative the methods linearise with (docs/optimisation.md).
-GRADIENT_TOLERANCE = 1e-6
+# pad crosses its whole range, |dK_i/dx_j| (grid_hi - grid_lo) / K_i < GRADIENT_TOLERANCE, at the first design
+# the Problem differentiates and with every pad at either end of the grid (the softest pads reach furthest).
+# On cn18 this keeps 45,100 of the window's 173,400 entries; over the continuous stage the worst row's sum of
+# left-out influences stays about 1e-4 (the linear prediction of K_i over the whole range is off by at most
+# that fraction): the continuous optimum is the whole window's to 1e-7 in the objective, and IPOPT and Clarabel
+# factor a quarter of the entries. The values and the exact K are never truncated; only the derivative the
+# methods linearise with (docs/optimisation.md, "The kept gradient").
+GRADIENT_TOLERANCE = 1e-5
 
 
 @dataclass(frozen=True)
@@ -111,10 +113,16 @@ class KeptEntries:
     order: np.ndarray  # int: the window pattern's entries kept, in the kept pattern's (row-sorted) order
 
 
-def kept_entries(dK: sp.csr_matrix, K: np.ndarray, span: float, tolerance: float) -> KeptEntries:
-    """The entries of dK (N/m per (kN/mm)/m, CSR) with |dK_ij| span / K_i >= tolerance (span in (kN/mm)/m)."""
+def kept_entries(gradients, span: float, tolerance: float) -> KeptEntries:
+    """The entries of the window pattern that reach |dK_ij| span / K_i >= tolerance in any of `gradients`,
+    pairs (dK in N/m per (kN/mm)/m as CSR, K in N/m) on one window pattern (span in (kN/mm)/m); a pair on
+    another pattern than the first's is not read."""
+    dK, _ = gradients[0]
     rows = np.repeat(np.arange(dK.shape[0]), np.diff(dK.indptr))
-    keep = np.abs(dK.data) * span / K[rows] >= tolerance
+    keep = np.zeros(dK.nnz, bool)
+    for J, K in gradients:
+        if np.array_equal(J.indptr, dK.indptr) and np.array_equal(J.indices, dK.indices):
+            keep |= np.abs(J.data) * span / K[rows] >= tolerance
     # the kept entries in the order that sorts each row's columns (the matrices handed out have sorted indices)
     order = np.flatnonzero(keep)[np.lexsort((dK.indices[keep], rows[keep]))]
     indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[keep], minlength=dK.shape[0]))]).astype(dK.indptr.dtype)
@@ -294,10 +302,16 @@ class Problem:
         return None if self._kept is None else len(self._kept.indices)
 
     def _kept_only(self, dK: sp.csr_matrix, K: np.ndarray) -> sp.csr_matrix:
-        """dK on the entries kept at gradient_tolerance (chosen at the first call), the certificate recorded."""
+        """dK on the entries kept at gradient_tolerance, the certificate recorded. The entries are chosen at
+        the first call: those that reach the tolerance at this design or with every pad at grid_lo or at
+        grid_hi (two more gradient evaluations, once)."""
         span = self.settings.grid_hi - self.settings.grid_lo
         if self._kept is None:
-            self._kept = kept_entries(dK, K, span, self.gradient_tolerance)
+            ends = [self.evaluator.evaluate_with_gradient(np.full(self.n, v * SCALE), self.points, sparse=True)
+                    for v in (self.settings.grid_lo, self.settings.grid_hi)]
+            self.n_evaluations += len(ends)
+            self._kept = kept_entries([(dK, K)] + [(sp.csr_matrix(J * SCALE), Ke) for Ke, J in ends], span,
+                                      self.gradient_tolerance)
         J, left = restricted(dK, K, span, self._kept)
         self.gradient_truncation = max(self.gradient_truncation, left)
         return J

@@ -33,7 +33,8 @@ from padopt.optimise.classes import (
 )
 from padopt.optimise.methods import METHODS, MethodResult, solve_global
 from padopt.optimise.problem import NEVER_BINDS, SCALE, Problem, Settings, feasible, misses
-from padopt.optimise.search import SEARCH_WORKERS, SearchResult, search_runs
+import padopt.optimise.search as search_module
+from padopt.optimise.search import SearchResult, search_runs
 from padopt.optimise.segment import snap_to_grid
 
 # the methods whose class-value solve may run on a second thread (design_classes' two starts side by side):
@@ -176,9 +177,10 @@ def design_classes(evaluator: Evaluator, settings: Settings, x_continuous, metho
                                   free_runs=1)
 
     (progress or _quiet)(f"{method}: second start from {settings.max_classes - 1} classes and one placed freely")
-    if SEARCH_WORKERS > 1 and method in THREAD_SAFE_METHODS:
-        # the two starts side by side: each is a chain of evaluations with its own Problem, and the
-        # evaluator's kernels release the GIL; each start's path does not depend on the other (tested)
+    if search_module.SEARCH_WORKERS > 1 and method in THREAD_SAFE_METHODS:
+        # the two starts side by side (search.SEARCH_WORKERS sets every thread of the discrete step): each is
+        # a chain of evaluations with its own Problem, and the evaluator's kernels release the GIL; each
+        # start's path does not depend on the other (tested)
         with ThreadPoolExecutor(2) as pool:
             second = pool.submit(warm_start)
             best = first_start()

@@ -1,0 +1,170 @@
+"""The optimiser's stages on cn18 (issue 14), each against its baseline in the same run, alternating:
+
+1. kept gradient: the continuous stage (convex and casadi) with the sparse dK/dx kept at GRADIENT_TOLERANCE
+   against every entry of the 8 m window (gradient_tolerance 0): wall, time in the evaluator, iterations, the
+   objective and the largest pad difference between the two optima, the entries and the certificate;
+2. Clarabel's step tolerance: the convex continuous stage with CLARABEL_SETTINGS against Clarabel's defaults
+   (QDLDL only), both on the kept gradient: wall and interior-point iterations per step;
+3. the full-resolution re-check's compliance at the binding points: the loaded block and one forward sweep
+   per point (FullModel.compliance) against the whole stiffness factored and SuperLU's solves of the unit
+   loads (the previous path), on one model; and the model's construction with the beams' exact zeros left
+   out against the assembly that keeps them (the previous element_entries), results checked to 1e-10.
+
+    python benchmarks/bench_optimiser_stages.py [--repeats 3] [--json FILE]
+
+Prints medians and ratios (baseline / new) and the machine.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import cvxpy as cp
+import numpy as np
+
+import padopt.fe.full as full_module
+import padopt.optimise.methods as methods
+from padopt.fe.assembly import element_entries
+from padopt.fe.evaluator import Evaluator
+from padopt.fe.full import FullModel, superlu_inverse_diagonal, W
+from padopt.layout.load import load_layout
+from padopt.optimise.classes import continuous_problem, continuous_start
+from padopt.optimise.problem import GRADIENT_TOLERANCE, Settings
+from padopt.optimise.run import StudyFullModel, verification
+from machine_info import machine
+
+
+def _continuous(ev, method: str, tolerance: float) -> dict:
+    s = Settings()
+    p = continuous_problem(ev, s)
+    p.gradient_tolerance = tolerance
+    t = time.perf_counter()
+    r = methods.METHODS[method](p, continuous_start(ev, s))
+    wall = time.perf_counter() - t
+    K = p.evaluate(r.x).K
+    return {"wall_s": wall, "evaluation_s": p.evaluation_s, "iterations": r.iterations, "x": r.x,
+            "objective": p.objective_value(K), "entries": p.gradient_entries, "certificate": p.gradient_truncation}
+
+
+def kept_gradient(ev, repeats: int) -> dict:
+    out = {}
+    for method in ("convex", "casadi"):
+        runs = {0.0: [], GRADIENT_TOLERANCE: []}
+        for _ in range(repeats):
+            for tol in runs:
+                runs[tol].append(_continuous(ev, method, tol))
+        whole, kept = runs[0.0][-1], runs[GRADIENT_TOLERANCE][-1]
+        med = {tol: statistics.median(r["wall_s"] for r in rs) for tol, rs in runs.items()}
+        out[method] = {"window_s": med[0.0], "kept_s": med[GRADIENT_TOLERANCE], "ratio": med[0.0] / med[GRADIENT_TOLERANCE],
+                       "window_evaluation_s": statistics.median(r["evaluation_s"] for r in runs[0.0]),
+                       "kept_evaluation_s": statistics.median(r["evaluation_s"] for r in runs[GRADIENT_TOLERANCE]),
+                       "iterations": [whole["iterations"], kept["iterations"]],
+                       "objective_difference": abs(kept["objective"] - whole["objective"]),
+                       "max_pad_difference": float(np.abs(kept["x"] - whole["x"]).max()),
+                       "entries": kept["entries"], "certificate": kept["certificate"]}
+    return out
+
+
+def clarabel_tolerance(ev, repeats: int) -> dict:
+    settings = dict(methods.CLARABEL_SETTINGS)
+    iterations: dict = {}
+    original = cp.Problem.solve
+
+    def counted(label):
+        def solve(self, *a, **k):
+            value = original(self, *a, **k)
+            iterations.setdefault(label, []).append(self.solver_stats.num_iters)
+            return value
+        return solve
+
+    walls: dict = {"default": [], "step": []}
+    objective = {}
+    try:
+        for _ in range(repeats):
+            for label, chosen in (("default", {"direct_solve_method": "qdldl"}), ("step", settings)):
+                methods.CLARABEL_SETTINGS = chosen
+                iterations[label] = []
+                cp.Problem.solve = counted(label)
+                r = _continuous(ev, "convex", GRADIENT_TOLERANCE)
+                walls[label].append(r["wall_s"])
+                objective[label] = r["objective"]
+    finally:
+        methods.CLARABEL_SETTINGS, cp.Problem.solve = settings, original
+    d, s = statistics.median(walls["default"]), statistics.median(walls["step"])
+    return {"default_s": d, "step_s": s, "ratio": d / s, "ipm_iterations": iterations,
+            "objective_difference": abs(objective["step"] - objective["default"])}
+
+
+def full_recheck(ev, repeats: int) -> dict:
+    p = continuous_problem(ev, Settings())
+    x = continuous_start(ev, Settings())
+    k = p.moduli(x)
+    shared = StudyFullModel(p)
+    check = verification(p, x, full_model=shared)  # builds the model; its binding points:
+    K = p.evaluate(x).K
+    pick = np.argsort(-np.abs(p.deviation(K)))[:check.points]
+    points = [shared.points[i] for i in pick]
+    model = shared.model()
+    dofs = np.array([6 * model.node_of(n, xx) + W for n, xx in points], np.int64)
+    solve = {"whole": [], "block": []}
+    build = {"zeros_kept": [], "zeros_dropped": []}
+    for _ in range(repeats):
+        t = time.perf_counter()
+        whole = superlu_inverse_diagonal(model.factor(k), dofs)
+        solve["whole"].append(time.perf_counter() - t)
+        t = time.perf_counter()
+        block = model.compliance(k, points)
+        solve["block"].append(time.perf_counter() - t)
+        assert np.abs(block / whole - 1).max() <= 1e-10
+        dropped = full_module.nonzero_element_entries
+        try:
+            full_module.nonzero_element_entries = element_entries
+            t = time.perf_counter()
+            kept_model = FullModel(p.layout, points=points)
+            build["zeros_kept"].append(time.perf_counter() - t)
+        finally:
+            full_module.nonzero_element_entries = dropped
+        t = time.perf_counter()
+        dropped_model = FullModel(p.layout, points=points)
+        build["zeros_dropped"].append(time.perf_counter() - t)
+        assert abs(kept_model.stiffness(k) - dropped_model.stiffness(k)).max() <= 1e-14 * abs(dropped_model.stiffness(k)).max()
+    med = {key: statistics.median(v) for key, v in {**solve, **build}.items()}
+    return {"points": len(points), "n_dof": model.n_dof, "whole_solve_s": med["whole"], "block_solve_s": med["block"],
+            "solve_ratio": med["whole"] / med["block"], "build_zeros_kept_s": med["zeros_kept"],
+            "build_zeros_dropped_s": med["zeros_dropped"], "build_ratio": med["zeros_kept"] / med["zeros_dropped"]}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    ev = Evaluator(load_layout("cn18"))
+    continuous_problem(ev, Settings()).evaluate(continuous_start(ev, Settings()), gradient=True, sparse=True)  # compile
+    out = {"machine": machine(), "kept_gradient": kept_gradient(ev, a.repeats),
+           "clarabel": clarabel_tolerance(ev, a.repeats), "full_recheck": full_recheck(ev, a.repeats)}
+    out["machine_end"] = machine()["load"]
+    m = out["machine"]
+    print(f"machine: nproc {m['nproc']}, {m['cpu']}, load {m['load']} -> {out['machine_end']}; {a.repeats} alternating runs, medians")
+    for method, r in out["kept_gradient"].items():
+        print(f"kept gradient, {method} continuous stage: window {r['window_s']:.2f} s, kept {r['kept_s']:.2f} s, "
+              f"ratio {r['ratio']:.2f}; in the evaluator {r['window_evaluation_s']:.2f} / {r['kept_evaluation_s']:.2f} s; "
+              f"iterations {r['iterations']}; objective difference {r['objective_difference']:.1e}, pads within "
+              f"{r['max_pad_difference']:.2f} (kN/mm)/m; {r['entries']} entries kept, certificate {r['certificate']:.1e}")
+    c = out["clarabel"]
+    print(f"Clarabel step tolerance, convex continuous stage: defaults {c['default_s']:.2f} s, CLARABEL_SETTINGS "
+          f"{c['step_s']:.2f} s, ratio {c['ratio']:.2f}; interior-point iterations per step {c['ipm_iterations']}; "
+          f"objective difference {c['objective_difference']:.1e}")
+    f = out["full_recheck"]
+    print(f"full re-check ({f['points']} points, {f['n_dof']} DOFs): whole factor + SuperLU solves {f['whole_solve_s']:.2f} s, "
+          f"loaded block + forward sweeps {f['block_solve_s']:.2f} s, ratio {f['solve_ratio']:.2f}; construction with "
+          f"the zeros {f['build_zeros_kept_s']:.2f} s, without {f['build_zeros_dropped_s']:.2f} s, ratio {f['build_ratio']:.2f}")
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump(out, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()
