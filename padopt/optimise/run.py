@@ -38,7 +38,9 @@ from padopt.optimise.search import SearchResult, search_runs
 from padopt.optimise.segment import snap_to_grid
 
 # the methods whose class-value solve may run on a second thread (design_classes' two starts side by side):
-# IPOPT calls back into Python through casadi from its own solver loop, so casadi's starts run one after another
+# SciPy's SLSQP keeps its state per call since its C rewrite (scipy PR 22524) and Clarabel per solver; two
+# IPOPT solves at once in one process are not safe (MUMPS' "array already allocated", casadi issue 3456),
+# so casadi's starts run one after the other
 THREAD_SAFE_METHODS = ("scipy", "convex")
 BAND_STEP = 0.005  # relaxed band limits are multiples of this (0.5 %)
 RATIO_STEP = 0.01  # relaxed ratio limits are multiples of this
