@@ -11,6 +11,7 @@
    out against the assembly that keeps them (the previous element_entries), results checked to 1e-10.
 
     python benchmarks/bench_optimiser_stages.py [--repeats 3] [--json FILE]
+    python benchmarks/bench_optimiser_stages.py --quick     # CI's smoke: one run of each, the convex method only
 
 Prints medians and ratios (baseline / new) and the machine.
 """
@@ -48,9 +49,9 @@ def _continuous(ev, method: str, tolerance: float) -> dict:
             "objective": p.objective_value(K), "entries": p.gradient_entries, "certificate": p.gradient_truncation}
 
 
-def kept_gradient(ev, repeats: int) -> dict:
+def kept_gradient(ev, repeats: int, methods_run=("convex", "casadi")) -> dict:
     out = {}
-    for method in ("convex", "casadi"):
+    for method in methods_run:
         runs = {0.0: [], GRADIENT_TOLERANCE: []}
         for _ in range(repeats):
             for tol in runs:
@@ -140,10 +141,13 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--quick", action="store_true", help="one run of each, the convex method only (CI)")
     a = ap.parse_args()
+    if a.quick:
+        a.repeats = 1
     ev = Evaluator(load_layout("cn18"))
     continuous_problem(ev, Settings()).evaluate(continuous_start(ev, Settings()), gradient=True, sparse=True)  # compile
-    out = {"machine": machine(), "kept_gradient": kept_gradient(ev, a.repeats),
+    out = {"machine": machine(), "kept_gradient": kept_gradient(ev, a.repeats, ("convex",) if a.quick else ("convex", "casadi")),
            "clarabel": clarabel_tolerance(ev, a.repeats), "full_recheck": full_recheck(ev, a.repeats)}
     out["machine_end"] = machine()["load"]
     m = out["machine"]
