@@ -365,17 +365,19 @@ def test_the_study_s_shared_full_model_re_checks_as_a_model_of_the_binding_point
     assert shared.model() is shared.model()
 
 
-def test_the_two_starts_side_by_side_give_the_design_of_one_after_the_other(stiff_evaluator, monkeypatch):
-    """design_classes runs its second start (one class fewer, one placed freely) on a second thread: the runs
-    and values are those of the two starts run one after the other."""
+@pytest.mark.parametrize("method", ["convex", "casadi"])
+def test_the_two_starts_side_by_side_give_the_design_of_one_after_the_other(stiff_evaluator, monkeypatch, method):
+    """design_classes runs its second start (one class fewer, one placed freely) on a second thread (IPOPT's
+    solves one at a time, methods.IPOPT_LOCK): the runs and values are those of the two starts run one after
+    the other."""
     from padopt.optimise import run, search
 
     s = Settings(band=0.10, max_classes=2, min_run=1)
     x = np.full(len(design_plates(stiff_evaluator.layout)), 90.0)
     monkeypatch.setattr(search, "SEARCH_WORKERS", 2)  # on a second thread even on one core
-    side_by_side = run.design_classes(stiff_evaluator, s, x, "convex", second_start=True)
+    side_by_side = run.design_classes(stiff_evaluator, s, x, method, second_start=True)
     monkeypatch.setattr(search, "SEARCH_WORKERS", 1)
-    in_turn = run.design_classes(stiff_evaluator, s, x, "convex", second_start=True)
+    in_turn = run.design_classes(stiff_evaluator, s, x, method, second_start=True)
     assert len(side_by_side.runs) == len(in_turn.runs)
     assert [(r.kind, r.first_sleeper, r.last_sleeper) for r in side_by_side.runs] == \
         [(r.kind, r.first_sleeper, r.last_sleeper) for r in in_turn.runs]

@@ -10,6 +10,7 @@ report progress through an optional callback and return a MethodResult; none cha
 from __future__ import annotations
 
 import os
+import threading
 import time
 import warnings
 from dataclasses import dataclass, replace
@@ -481,6 +482,9 @@ def solve_global(problem: Problem, x0, max_iterations: int = 30, seed: int = 0, 
 
 
 # ---- CasADi / IPOPT ---------------------------------------------------------------------------------------
+# two IPOPT solves at once in one process are not safe (MUMPS' Fortran state: "array already allocated",
+# casadi issue 3456), so every solve holds this lock; threads may still run IPOPT beside other work
+IPOPT_LOCK = threading.Lock()
 class _StiffnessJacobian(ca.Callback):
     """(x, K) -> dK/dx / K_SCALE in a fixed sparsity."""
 
@@ -693,7 +697,8 @@ def solve_casadi(problem: Problem, x0, max_iterations: int = 150, progress=None,
             "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes", **({"ipopt.print_timing_statistics": "yes"} if os.environ.get("PADOPT_IPOPT_LOG") else {})}
     solver = ca.nlpsol("pads", "ipopt", {"x": nlp.z, "f": nlp.f, "g": nlp.g}, opts)
     z0, lbz, ubz = _casadi_start(problem, x_start, e0, use_k)
-    sol = solver(x0=z0, lbx=lbz, ubx=ubz, lbg=nlp.lbg, ubg=nlp.ubg)
+    with IPOPT_LOCK:  # one IPOPT solve at a time in the process (see IPOPT_LOCK)
+        sol = solver(x0=z0, lbx=lbz, ubx=ubz, lbg=nlp.lbg, ubg=nlp.ubg)
     stats = solver.stats()
     xs = np.clip(np.array(sol["x"]).ravel()[: problem.n] * X_SCALE, problem.lo, problem.hi)
     history = (problem.objective_value(problem.evaluate(xs).K),)

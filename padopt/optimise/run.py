@@ -37,11 +37,6 @@ import padopt.optimise.search as search_module
 from padopt.optimise.search import SearchResult, search_runs
 from padopt.optimise.segment import snap_to_grid
 
-# the methods whose class-value solve may run on a second thread (design_classes' two starts side by side):
-# SciPy's SLSQP keeps its state per call since its C rewrite (scipy PR 22524) and Clarabel per solver; two
-# IPOPT solves at once in one process are not safe (MUMPS' "array already allocated", casadi issue 3456),
-# so casadi's starts run one after the other
-THREAD_SAFE_METHODS = ("scipy", "convex")
 BAND_STEP = 0.005  # relaxed band limits are multiples of this (0.5 %)
 RATIO_STEP = 0.01  # relaxed ratio limits are multiples of this
 
@@ -179,10 +174,13 @@ def design_classes(evaluator: Evaluator, settings: Settings, x_continuous, metho
                                   free_runs=1)
 
     (progress or _quiet)(f"{method}: second start from {settings.max_classes - 1} classes and one placed freely")
-    if search_module.SEARCH_WORKERS > 1 and method in THREAD_SAFE_METHODS:
+    if search_module.SEARCH_WORKERS > 1:
         # the two starts side by side (search.SEARCH_WORKERS sets every thread of the discrete step): each is
         # a chain of evaluations with its own Problem, and the evaluator's kernels release the GIL; each
-        # start's path does not depend on the other (tested)
+        # start's path does not depend on the other (tested). The class-value solvers allow it: SciPy's SLSQP
+        # keeps its state per call since its C rewrite (scipy PR 22524), Clarabel per solver, and IPOPT's
+        # solves hold methods.IPOPT_LOCK (two at once are not safe), so one start's IPOPT runs beside the
+        # other's search
         with ThreadPoolExecutor(2) as pool:
             second = pool.submit(warm_start)
             best = first_start()
