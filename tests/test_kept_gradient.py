@@ -111,3 +111,26 @@ def test_ipopt_reaches_the_whole_windows_optimum_with_the_kept_entries(cn18_eval
     assert kept.objective_value(Ka) == pytest.approx(whole.objective_value(Kb), abs=1e-6)
     assert np.abs(a.x - b.x).max() <= 0.5
     assert kept.gradient_truncation < 2e-4
+
+
+def test_a_gradient_on_another_structure_is_restricted_to_the_kept_entries_as_a_mask():
+    """restricted() on a matrix whose stored entries differ from the window pattern the entries were chosen
+    on (a product that dropped an exact zero): the kept entries and the certificate equal a dense
+    computation."""
+    import scipy.sparse as sp
+
+    from padopt.optimise.problem import kept_entries, restricted
+
+    rng = np.random.default_rng(14)
+    window = sp.random(30, 12, density=0.4, random_state=15, format="csr")
+    window.data = rng.lognormal(0.0, 3.0, window.nnz)
+    K = rng.uniform(1.0, 2.0, 30)
+    kept = kept_entries([(window, K)], 10.0, 1.0)
+    other = window.copy()
+    other.data[::7] = 0.0
+    other.eliminate_zeros()  # another structure
+    J, certificate = restricted(other, K, 10.0, kept)
+    mask = sp.csr_matrix((np.ones(len(kept.indices)), kept.indices, kept.indptr), shape=window.shape).toarray() > 0
+    dense = other.toarray()
+    assert np.array_equal(J.toarray(), np.where(mask, dense, 0.0))
+    assert certificate == pytest.approx((np.abs(np.where(mask, 0.0, dense)).sum(axis=1) * 10.0 / K).max(), rel=1e-12)
