@@ -327,8 +327,8 @@ def check_rank_by(rank_by, settings: EvaluationSettings, names: list[str] | None
     return rank_by
 
 
-def _check_arguments(layout, speed_kmh, route, direction, diverging_speed_kmh, dt: float | None,
-                     n_jobs: int | None, params) -> tuple[OperatingCase, ...]:
+def check_arguments(layout, speed_kmh, route, direction, diverging_speed_kmh, dt: float | None,
+                    n_jobs: int | None, params) -> tuple[OperatingCase, ...]:
     """The run's arguments, before any work: speeds in (0, 400] km/h (one, a list or '200,250'), a route of
     the layout or 'both', a direction ('facing', 'trailing', 'both'), the diverging route's speed (given or
     the track data's), dt in (0, 1 ms] s, n_jobs >= 1; InputError naming the argument otherwise. Returns the
@@ -337,7 +337,7 @@ def _check_arguments(layout, speed_kmh, route, direction, diverging_speed_kmh, d
     routes = parse_routes(route, layout.routes, layout.name)
     directions = parse_directions(direction)
     div = diverging_speed(diverging_speed_kmh, params) if "diverging" in routes else None
-    if dt is not None and not (math.isfinite(dt) and 0 < dt <= 1e-3):
+    if dt is not None and not (isinstance(dt, int | float) and math.isfinite(dt) and 0 < dt <= 1e-3):
         raise InputError(f"must lie in (0, 0.001] s, got {dt!r}", entry="dt")
     if n_jobs is not None and not (isinstance(n_jobs, int) and n_jobs >= 1):
         raise InputError(f"must be a whole number >= 1, got {n_jobs!r}", entry="n_jobs")
@@ -469,7 +469,7 @@ def confirm(designs=("original", "table2"), layout="cn18", speed_kmh=250.0, rout
     cases this run took from an earlier run's summary."""
     base = load_layout(layout)
     track_params = load_track_dynamics(params)
-    ops = _check_arguments(base, speed_kmh, route, direction, diverging_speed_kmh, dt, n_jobs, track_params)
+    ops = check_arguments(base, speed_kmh, route, direction, diverging_speed_kmh, dt, n_jobs, track_params)
     layout_label = base.name if not isinstance(layout, (str, Path)) else str(layout)
     out = Path(out_dir) if out_dir is not None else _default_folder(base, route, parse_speeds(speed_kmh), direction)
     check_writable_folder(out)

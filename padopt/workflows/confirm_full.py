@@ -20,7 +20,6 @@ Units: km/h and kN at the edges, SI inside.
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 import time
 from dataclasses import asdict
@@ -40,13 +39,7 @@ from padopt.dynamics.full_evaluation import metric_names as full_metric_names
 from padopt.dynamics.full_model import TOL_M, panel_summary, run_full_case
 from padopt.dynamics.integrator import blas_threads
 from padopt.dynamics.irregularity import irregularity_source
-from padopt.dynamics.operating import (
-    diverging_speed,
-    operating_cases,
-    parse_directions,
-    parse_routes,
-    parse_speeds,
-)
+from padopt.dynamics.operating import parse_directions
 from padopt.dynamics.track import load_track_dynamics
 from padopt.dynamics.vehicle import load_vehicle
 from padopt.errors import InputError
@@ -63,6 +56,7 @@ from padopt.workflows.confirm import (
     by_operating_case,
     case_key,
     case_runs,
+    check_arguments,
     check_irregularity,
     check_rank_by,
     confirm_cases,
@@ -189,13 +183,6 @@ def rank_panels(layout) -> tuple[str, ...]:
     return present or ("turnout",)
 
 
-def _check_numbers(dt: float, n_jobs) -> None:
-    if not (isinstance(dt, int | float) and math.isfinite(dt) and 0 < dt <= 1e-3):
-        raise InputError(f"must lie in (0, 0.001] s, got {dt!r}", entry="dt")
-    if n_jobs is not None and not (isinstance(n_jobs, int) and n_jobs >= 1):
-        raise InputError(f"must be a whole number >= 1, got {n_jobs!r}", entry="n_jobs")
-
-
 def confirm_full(designs, layout="cn18", speeds_kmh=(250.0,), route: str = "main", direction: str = "facing",
                  out_dir=None, n_jobs: int | None = None, dt: float = 1e-4, irregularity=None, seeds=1, *,
                  lateral_flexible: bool = True, lead_start_m: float | None = None,
@@ -227,16 +214,13 @@ def confirm_full(designs, layout="cn18", speeds_kmh=(250.0,), route: str = "main
     lateral_flexible, contact parameters, tolerance) and the full model's data files in it. irregularity:
     as padopt.workflows.confirm.confirm (seed k is the same rail profile as the vertical model's seed k);
     lead_start_m, lead_end_m: the facing span of the leading wheelset (m; default the track data's)."""
-    directions, irr, seed_list = check_full_options(route, direction, irregularity, seeds)
-    speeds = parse_speeds(speeds_kmh)
-    _check_numbers(dt, n_jobs)
+    _, irr, seed_list = check_full_options(route, direction, irregularity, seeds)
     ev = load_evaluation(evaluation)
     rank_by = check_rank_by(rank_by, ev, full_metric_names(ev))
     base = load_layout(layout)  # a Layout is returned as is
-    routes = parse_routes(route, base.routes, base.name)
     params = load_track_dynamics()
-    div = diverging_speed(diverging_speed_kmh, params) if "diverging" in routes else None
-    ops = operating_cases(routes, directions, speeds, div)
+    # speeds, routes, directions, the diverging speed, dt and n_jobs as the vertical confirmation checks them
+    ops = check_arguments(base, speeds_kmh, route, direction, diverging_speed_kmh, dt, n_jobs, params)
     settings = RunSettings(base, params, load_vehicle(SCHEDULE_VEHICLE), load_rail_geometry(DEFAULT_RAIL_GEOMETRY),
                            ops[0].route, ops[0].speed_kmh, dt, lead_start_m, lead_end_m, irr, ev, ops[0].direction)
     out = Path(out_dir) if out_dir is not None else None
