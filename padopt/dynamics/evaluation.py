@@ -228,8 +228,8 @@ def bandpass_sos(low_Hz: float, high_Hz: float, order: int, fs: float) -> np.nda
 
 def zero_phase(signal: np.ndarray, sos: np.ndarray) -> np.ndarray:
     """The complete record filtered forwards and backwards (scipy.signal.sosfiltfilt): zero phase, gain
-    |H|^2 of the one-pass sos."""
-    return ss.sosfiltfilt(sos, np.asarray(signal, float))
+    |H|^2 of the one-pass sos. The record runs along the first axis: a signal (n,) or one per column (n, k)."""
+    return ss.sosfiltfilt(sos, np.asarray(signal, float), axis=0)
 
 
 def zero_phase_gain(sos: np.ndarray, f_Hz, fs: float) -> np.ndarray:

@@ -83,8 +83,7 @@ def filtered_lateral(w: dict, settings: EvaluationSettings, fs: float) -> dict[s
     out = {}
     for f in settings.force_filters:
         sos = lowpass_sos(f.cutoff_Hz, f.order, fs)
-        Y = np.column_stack([zero_phase(w["Y_N"][:, i], sos) for i in range(w["Y_N"].shape[1])])
-        Q = np.column_stack([zero_phase(w["Q_N"][:, i], sos) for i in range(w["Q_N"].shape[1])])
+        Y, Q = zero_phase(w["Y_N"], sos), zero_phase(w["Q_N"], sos)
         out[f.name] = (Y, np.where(Q > 0.0, Y / np.where(Q > 0.0, Q, 1.0), np.nan))
     return out
 
