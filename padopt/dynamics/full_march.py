@@ -23,7 +23,6 @@ __all__ = [
     "LoopSuspension",
     "StepSystem",
     "contact_forces",
-    "march_rigid",
     "march_rigid_curved",
     "march_rigid_loaded",
     "maxwell_coefficients",
@@ -359,10 +358,3 @@ def march_rigid_curved(sy, nmc, q_start, qd_start, ta, tb, tt, tol, load, curvat
         vehicle_advance(sy, a0, a2, dt, q, qd, qdd, qn)
         rec_q[step], rec_qdd[step], rec_out[step] = q, qdd, out
         iters[step] = it
-
-
-@njit(cache=True)
-def march_rigid(sy, nmc, q_start, qd_start, ta, tb, tt, tol, rec_q, rec_qdd, rec_out, iters):
-    """march_rigid_loaded without external load."""
-    march_rigid_loaded(sy, nmc, q_start, qd_start, ta, tb, tt, tol, np.zeros((1, q_start.shape[0])), rec_q,
-                       rec_qdd, rec_out, iters)
