@@ -242,14 +242,12 @@ class RowCondensation:
     def rail_band(self, k: np.ndarray, rail_base: np.ndarray) -> np.ndarray:
         """The condensed rail band (not factored) for pad moduli k (checked by the caller). Raises
         SingularChain."""
-        if self.k_before is None:
-            band = self.pad_map @ k
-            band += self.chain_base
-            which = np.arange(len(self.starts) - 1, dtype=np.int64)
+        if self.k_before is None:  # the first call builds every chain's rows
+            band, which = np.empty(self.pad_map.shape[0]), np.arange(len(self.starts) - 1, dtype=np.int64)
         else:
             band, which = self.band, self._changed_chains(k)
-            _chain_rows_matvec(self.pad_map.indptr, self.pad_map.indices, self.pad_map.data, k, self.chain_base,
-                               self.starts, self.width, which, band)
+        _chain_rows_matvec(self.pad_map.indptr, self.pad_map.indices, self.pad_map.data, k, self.chain_base,
+                           self.starts, self.width, which, band)
         self.k_before = None  # until this call succeeds
         info = _update_rows_schur(band.reshape(-1, self.width), self.starts, self.ptr, self.row, which, self.schur, self.schur_ptr,
                                   self.longest_chain)
