@@ -19,6 +19,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 import padopt
+from padopt.files import write_text_atomic
 from padopt.fe.evaluator import Evaluator
 from padopt.fe.full import FullModel
 from machine_info import machine
@@ -128,4 +129,4 @@ if __name__ == "__main__":
     res = bench(a.quick, a.full_model)
     print(markdown(res))
     if not a.quick:
-        Path(a.json or Path(__file__).with_name("results.json")).write_text(json.dumps(res, indent=2) + "\n")
+        write_text_atomic(a.json or Path(__file__).with_name("results.json"), json.dumps(res, indent=2) + "\n")

@@ -29,6 +29,7 @@ import padopt.fe.full as full_module
 import padopt.optimise.methods as methods
 from padopt.fe.assembly import element_entries
 from padopt.fe.evaluator import Evaluator
+from padopt.files import write_text_atomic
 from padopt.fe.full import FullModel, superlu_inverse_diagonal, W
 from padopt.layout.load import load_layout
 from padopt.optimise.classes import continuous_problem, continuous_start
@@ -166,8 +167,7 @@ def main():
           f"loaded block + forward sweeps {f['block_solve_s']:.2f} s, ratio {f['solve_ratio']:.2f}; construction with "
           f"the zeros {f['build_zeros_kept_s']:.2f} s, without {f['build_zeros_dropped_s']:.2f} s, ratio {f['build_ratio']:.2f}")
     if a.json:
-        with open(a.json, "w") as fh:
-            json.dump(out, fh, indent=2)
+        write_text_atomic(a.json, json.dumps(out, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -27,11 +27,11 @@ import os
 import time
 import tracemalloc
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 import padopt
+from padopt.files import write_text_atomic
 from padopt.design.model import design_plates
 from padopt.fe.evaluator import Evaluator
 from padopt.layout.cn18 import build
@@ -206,7 +206,7 @@ def main() -> None:
     res["load_end"] = os.getloadavg()
     print(markdown(res))
     if a.json:
-        Path(a.json).write_text(json.dumps(res, indent=2) + "\n")
+        write_text_atomic(a.json, json.dumps(res, indent=2) + "\n")
 
 
 if __name__ == "__main__":

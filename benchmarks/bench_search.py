@@ -22,6 +22,7 @@ import numpy as np
 import padopt.optimise.search as search
 from padopt.fe.banded import selected_inverse
 from padopt.fe.evaluator import Evaluator
+from padopt.files import write_text_atomic
 from padopt.layout.load import load_layout
 from padopt.optimise.classes import continuous_problem, continuous_start
 from padopt.optimise.methods import solve_convex
@@ -99,8 +100,7 @@ def main():
           f"{d['one_thread_s']:.1f} s, {d['threads']} threads {d['threads_s']:.1f} s, ratio {d['ratio']:.2f}; "
           f"same design, max deviation {d['max_deviation_pct']:.2f} %")
     if a.json:
-        with open(a.json, "w") as f:
-            json.dump(out, f, indent=2)
+        write_text_atomic(a.json, json.dumps(out, indent=2) + "\n")
 
 
 if __name__ == "__main__":
