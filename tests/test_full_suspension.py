@@ -208,7 +208,7 @@ def test_maxwell_yaw_damper_has_the_complex_stiffness_in_a_forced_harmonic_respo
         b = vehicle_history(sy, nm.a0, nm.a1, nm.a2, q, qd, qdd) + force * math.sin(omega * step * dt)
         qn, _, _ = solve_step(sy, nm.a1, b, q, qd, q + dt * qd, ta, ta, tt, rail, z16, z1616, 1e-15, z416, z1616,
                               z1616)
-        vehicle_advance(sy, nm.a0, nm.a2, dt, q, qd, qdd, qn)
+        vehicle_advance(sy, nm.a0, nm.a2, dt, q, qd, qdd, qn, np.zeros(31))
         f_rec[step - 1], d_rec[step - 1], q_rec[step - 1] = sy.maxwell_state[0], sy.maxwell_state[1], q
     t = dt * np.arange(1, n + 1)
     last = t > t[-1] - 2.0 / freq_hz                          # the last two cycles

@@ -198,9 +198,11 @@ def vehicle_history(sy, a0, a1, a2, q, qd, qdd):
 
 
 @njit(cache=True)
-def vehicle_advance(sy, a0, a2, dt, q, qd, qdd, q_new):
-    """The car to the step's end: the Maxwell elements' state, then q, q', q'' (in place) by Newmark."""
-    maxwell_advance(sy, q_new)
+def vehicle_advance(sy, a0, a2, dt, q, qd, qdd, q_new, neutral):
+    """The car to the step's end: the Maxwell elements' state at the deflection of q_new from the neutral
+    position `neutral` (31,; zeros on straight track, a curve's q0: full_model.CurveTerms), then q, q', q''
+    (in place) by Newmark."""
+    maxwell_advance(sy, q_new - neutral)
     newmark_update(a0, a2, dt, q, qd, qdd, q_new)
 
 
@@ -347,6 +349,7 @@ def march_rigid_curved(sy, nmc, q_start, qd_start, ta, tb, tt, tol, load, curvat
     Q = np.zeros(q.shape[0])
     out = np.zeros((ns, N_SLOT_OUT))
     vehicle_start(sy, q)
+    neutral = np.zeros(q.shape[0])  # a constant curve's q0 needs no offset: only the deflection's change counts
     contact_forces(sy, q, qd, ta[0], tb[0], tt[0], rail, Q, out)
     qdd[:] = np.linalg.solve(sy.mass, sy.gravity + load[0] + Q - internal_force(sy, q, qd))
     rec_q[0], rec_qdd[0], rec_out[0] = q, qdd, out
@@ -355,6 +358,6 @@ def march_rigid_curved(sy, nmc, q_start, qd_start, ta, tb, tt, tol, load, curvat
         q0 = q + dt * qd + 0.5 * dt * dt * qdd
         qn, out, it = solve_step(sy, a1, b, q, qd, q0, ta[step], tb[step], tt[step], rail, zero_z, zero_G, tol,
                                   zero_lat, zero_G, zero_G)
-        vehicle_advance(sy, a0, a2, dt, q, qd, qdd, qn)
+        vehicle_advance(sy, a0, a2, dt, q, qd, qdd, qn, neutral)
         rec_q[step], rec_qdd[step], rec_out[step] = q, qdd, out
         iters[step] = it

@@ -18,7 +18,6 @@ from padopt.dynamics.envelope import chains_advance, envelope_solve_window, trac
 from padopt.dynamics.full_contact import OUT_FY, OUT_Q, OUT_YRAIL, RAIL_CURVATURE
 from padopt.dynamics.full_march import (
     RAIL_AXIS_FROM_GAUGE_M,
-    maxwell_advance,
     newmark_update,
     solve_step,
     vehicle_advance,
@@ -206,7 +205,9 @@ def march_flexible(sy, env, nm, sched, tabs, lat, start, rec, window=400, tol=1e
     w = np.zeros(max(1, int(np.max(np.diff(env.chain_offset)))))
     e = np.zeros(max(1, int(np.max(env.chain_seats))))
     q, qd, qdd = start.q.copy(), np.zeros(31), start.qdd.copy()
-    vehicle_start(sy, q if curve is None else q - curve.neutral[0])  # the Maxwell yaw dampers at rest
+    # the Maxwell elements' deflection is measured from the neutral position (CurveTerms; zeros when straight)
+    neutral = np.zeros((len(ta), 31)) if curve is None else curve.neutral
+    vehicle_start(sy, q - neutral[0])  # the Maxwell yaw dampers at rest
     rail = np.zeros((16, RAIL_CURVATURE + 1))
     zd = np.zeros(16)
     for step in range(1, len(ta)):
@@ -227,11 +228,7 @@ def march_flexible(sy, env, nm, sched, tabs, lat, start, rec, window=400, tol=1e
                                     irr_z[step])
         chains_advance(env, nm.a1, yc, b_r, u_c, v_c, e)
         newmark_update(nm.a0, nm.a2, nm.dt, u_r, v_r, a_r, b_r)
-        if curve is None:
-            vehicle_advance(sy, nm.a0, nm.a2, nm.dt, q, qd, qdd, qn)
-        else:  # the Maxwell elements' deflection relative to the neutral position (CurveTerms)
-            maxwell_advance(sy, qn - curve.neutral[step])
-            newmark_update(nm.a0, nm.a2, nm.dt, q, qd, qdd, qn)
+        vehicle_advance(sy, nm.a0, nm.a2, nm.dt, q, qd, qdd, qn, neutral[step])
         lat.finish(step, out, active, OUT_Q, OUT_FY, OUT_YRAIL)
         rec.q[step], rec.qdd[step], rec.slots[step], rec.iterations[step] = q, qdd, out, it
         rec.rail_lateral[step] = rail[:, 0]
