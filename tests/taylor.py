@@ -8,8 +8,9 @@ def remainder_orders(f, x, d, df_d, h0: float, halvings: int = 4):
     """Observed orders of the first- and second-order Taylor remainders of f at x along d (df_d = f'(x) d)."""
     f0 = np.asarray(f(x), float)
     hs = h0 / 2.0 ** np.arange(halvings + 1)
-    r1 = np.array([np.linalg.norm(np.asarray(f(x + h * d), float) - f0) for h in hs])
-    r2 = np.array([np.linalg.norm(np.asarray(f(x + h * d), float) - f0 - h * np.asarray(df_d)) for h in hs])
+    steps = [np.asarray(f(x + h * d), float) - f0 for h in hs]  # f evaluated once per h
+    r1 = np.array([np.linalg.norm(s) for s in steps])
+    r2 = np.array([np.linalg.norm(s - h * np.asarray(df_d)) for s, h in zip(steps, hs)])
     return np.log2(r1[:-1] / r1[1:]), np.log2(r2[:-1] / r2[1:])
 
 
