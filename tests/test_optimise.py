@@ -153,7 +153,7 @@ def test_the_convex_step_rows_are_the_first_order_model_of_their_constraints(sti
     problem = Problem(stiff_problem[0].evaluator, Settings(band=0.10, objective=objective))
     x, d = _x_and_direction(problem.n, seed=5)
     e = problem.evaluate(x, gradient=True)
-    rows = step_rows(problem, e.K, e.dK, x, radius=20.0, screen=False)
+    rows = step_rows(problem, e.K, e.dK, x, radius=20.0, screen=False, model_tolerance=0.0)
     n, m = problem.n, len(e.K)
     y = rows.E[:, :n] @ d  # the equality rows E z = 0 define y from dx
     assert np.allclose(y, e.dK @ d / K_SCALE, rtol=1e-12, atol=0)
@@ -161,7 +161,7 @@ def test_the_convex_step_rows_are_the_first_order_model_of_their_constraints(sti
 
     def row_values(z):
         f = problem.evaluate(z).K
-        return -step_rows(problem, f, np.zeros_like(e.dK), z, 20.0, screen=False).h
+        return -step_rows(problem, f, np.zeros_like(e.dK), z, 20.0, screen=False, model_tolerance=0.0).h
 
     assert_taylor(row_values, x, d, change, h0=1.0)
     if objective == "rms":  # the least-squares term is the linearised deviation

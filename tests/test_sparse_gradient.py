@@ -150,8 +150,8 @@ def test_the_methods_give_the_same_rows_and_aggregates_from_the_sparse_gradient(
         assert isinstance(s.gradient, np.ndarray) and s.gradient.shape == (problem.n,)
         assert s.value == pytest.approx(d.value, rel=1e-13)
         assert np.max(np.abs(s.gradient - d.gradient)) <= 1e-12 * np.max(np.abs(d.gradient))
-    rows_s = step_rows(problem, sparse.K, sparse.dK, x, 20.0)
-    rows_d = step_rows(problem, dense.K, dense.dK, x, 20.0)
+    rows_s = step_rows(problem, sparse.K, sparse.dK, x, 20.0, model_tolerance=0.0)
+    rows_d = step_rows(problem, dense.K, dense.dK, x, 20.0, model_tolerance=0.0)
     assert rows_s.G.shape == rows_d.G.shape and np.array_equal(rows_s.h, rows_d.h)
     assert abs(rows_s.G - rows_d.G).max() == 0.0 and abs(rows_s.E - rows_d.E).max() == 0.0
     pattern = nonzero_pattern(sparse.dK)

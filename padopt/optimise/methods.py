@@ -492,7 +492,23 @@ class _StiffnessJacobian(ca.Callback):
         ca.Callback.__init__(self)
         self.problem, self.sparsity, self.rows, self.cols = problem, sparsity, rows, cols
         self._last = None  # (x bytes, the Jacobian as a DM) of the last call
+        self._order = None  # (indptr, indices, order): a CSR pattern and where casadi's entries sit in its data
         self.construct(name, opts or {})
+
+    def _entries(self, J) -> np.ndarray:
+        """J's entries in casadi's storage order. The Problem's kept dK/dx has one CSR pattern for the whole
+        solve, so its permutation onto the callback's pattern is found once (entries_at) and then reused
+        while the pattern recurs: a gather instead of a search per call."""
+        if not sp.issparse(J):
+            return entries_at(J, self.rows, self.cols)
+        J = sp.csr_matrix(J)
+        o = self._order
+        if o is None or not (np.array_equal(o[0], J.indptr) and np.array_equal(o[1], J.indices)):
+            position = sp.csr_matrix((np.arange(1, J.nnz + 1, dtype=float), J.indices, J.indptr), shape=J.shape)
+            at = entries_at(position, self.rows, self.cols).astype(np.int64) - 1  # -1: J stores nothing there
+            o = self._order = (J.indptr.copy(), J.indices.copy(), at)
+        at = o[2]
+        return np.where(at >= 0, J.data[np.maximum(at, 0)], 0.0)
 
     def get_n_in(self):
         return 2
@@ -512,7 +528,7 @@ class _StiffnessJacobian(ca.Callback):
         key = x.tobytes()
         if self._last is None or self._last[0] != key:  # casadi asks up to three times per IPOPT iteration
             J = rows_divided(p.evaluate(x, gradient=True, sparse=p.sparse_gradient).dK, K_SCALE)
-            self._last = (key, ca.DM(self.sparsity, entries_at(J, self.rows, self.cols)))
+            self._last = (key, ca.DM(self.sparsity, self._entries(J)))
         return [self._last[1]]
 
 
@@ -599,7 +615,8 @@ def entries_at(J, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Nlp:
-    """IPOPT's problem: variables z = [x / X_SCALE, (K / K_SCALE), a, t], objective f, rows lbg <= g <= ubg."""
+    """IPOPT's problem: variables z = [x / X_SCALE, (K / K_SCALE), a, t, (s)], objective f, rows lbg <= g <= ubg;
+    s >= 0 the elastic slack of the few-variable formulation."""
 
     z: ca.MX
     f: ca.MX
@@ -609,9 +626,12 @@ class _Nlp:
     n_rails: int
 
 
-def _casadi_nlp(problem: Problem, f_K, use_k: bool) -> _Nlp:
+def _casadi_nlp(problem: Problem, f_K, use_k: bool, elastic: bool = True) -> _Nlp:
     """Every constraint row; epigraph variables a (log of each rail's minimum stiffness) and t (the
-    objective's family worst value)."""
+    objective's family worst value). use_k: the K variables (many plates); else the rows in x, elastic
+    unless `elastic` is False (then hard rows, as before issue 14's elastic class stage)."""
+    if not use_k and elastic:
+        return _casadi_elastic_nlp(problem, f_K)
     s = problem.settings
     family = problem.objective.family
     m = len(problem.points)
@@ -654,7 +674,57 @@ def _casadi_nlp(problem: Problem, f_K, use_k: bool) -> _Nlp:
     return _Nlp(z, f, ca.vertcat(*g), np.array(lbg, float), np.array(ubg, float), len(rails))
 
 
-def _casadi_start(problem: Problem, x_start, e0, use_k: bool):
+def _casadi_elastic_nlp(problem: Problem, f_K) -> _Nlp:
+    """The few-variable (class) formulation in elastic mode: every constraint row reads g_r <= limit + s with
+    one slack s >= 0 that the objective pays PENALTY * s for (the exact l1 penalty of the convex method's
+    merit and SciPy's elastic mode), so an infeasible class problem (6 classes cannot meet cn18's default
+    limits) ends at its least violation instead of IPOPT's infeasibility exit after its restoration phase.
+    Rows: band |dev| <= band + s (for the maxdev objective t <= band + s, t already bounding |dev|), each
+    rail's ratio log K - a_r in [0, log r + s], inner/stock log ratios <= log r + s."""
+    st = problem.settings
+    family = problem.objective.family
+    m = len(problem.points)
+    xs_ = ca.MX.sym("x", problem.n)
+    x = xs_ * X_SCALE
+    rails = list(problem.rails.values())
+    a = ca.MX.sym("a", len(rails))
+    t = ca.MX.sym("t")
+    slack = ca.MX.sym("s")
+    K = f_K(x) * K_SCALE
+    dev = K / ca.DM(problem.K_plain) - 1
+    logK = ca.log(K)
+    log_r = float(np.log(st.ratio_max))
+    g, lbg, ubg = [], [], []
+
+    def rows(expr, lower, upper, count):
+        g.append(expr)
+        lbg.extend([lower] * count)
+        ubg.extend([upper] * count)
+
+    if family == "band":
+        rows(ca.vertcat(dev - t, -dev - t), -np.inf, 0.0, 2 * m)
+        rows(t - slack, -np.inf, st.band_limit, 1)
+    else:
+        rows(ca.vertcat(dev - slack, -dev - slack), -np.inf, st.band_limit, 2 * m)
+    for r, idx in enumerate(rails):
+        li = logK[idx.tolist()]
+        rows(li - a[r], 0.0, np.inf, len(idx))  # a_r: the rail's minimum log K
+        rows(li - a[r] - slack, -np.inf, log_r, len(idx))
+        if family == "variation":
+            rows(li - a[r] - t, -np.inf, 0.0, len(idx))
+    if len(problem.pairs):
+        rows(logK[problem.pairs[:, 0].tolist()] - logK[problem.pairs[:, 1].tolist()] - slack, -np.inf, log_r,
+             len(problem.pairs))
+    f = ca.sqrt(ca.sumsqr(dev) / m + 1e-12) if family is None else t
+    reg = problem.regularisation
+    if reg.weight:
+        f = f + reg.weight * ca.sumsqr((x - ca.DM(reg.x_ref)) / ca.DM(reg.x_ref)) / problem.n
+    f = f + PENALTY * slack
+    return _Nlp(ca.vertcat(xs_, a, t, slack), f, ca.vertcat(*g), np.array(lbg, float), np.array(ubg, float),
+                len(rails))
+
+
+def _casadi_start(problem: Problem, x_start, e0, use_k: bool, elastic: bool = True):
     """(z0, lower bounds, upper bounds) of IPOPT's variables from the start x and its evaluation e0."""
     s = problem.settings
     rails = list(problem.rails.values())
@@ -670,6 +740,13 @@ def _casadi_start(problem: Problem, x_start, e0, use_k: bool):
         z0 = np.concatenate([x_start / X_SCALE, np.clip(e0.K / K_SCALE, band_lo, band_hi), a0, [t_start]])
         lbz = np.concatenate([problem.lo / X_SCALE, band_lo, free[0], [0.0]])
         ubz = np.concatenate([problem.hi / X_SCALE, band_hi, free[1], [np.inf]])
+    elif elastic:  # the slack starts at the start's worst violation (in the rows' units)
+        margins = problem.margins(e0.K)
+        s0 = max([0.0, -margins["band"]["margin"]]
+                 + [np.log(m["worst"] / m["limit"]) for m in (margins["variation"], margins["inner_to_stock"])])
+        z0 = np.concatenate([x_start / X_SCALE, a0, [t_start], [s0]])
+        lbz = np.concatenate([problem.lo / X_SCALE, free[0], [0.0], [0.0]])
+        ubz = np.concatenate([problem.hi / X_SCALE, free[1], [np.inf], [np.inf]])
     else:
         z0 = np.concatenate([x_start / X_SCALE, a0, [t_start]])
         lbz = np.concatenate([problem.lo / X_SCALE, free[0], [0.0]])
@@ -678,25 +755,26 @@ def _casadi_start(problem: Problem, x_start, e0, use_k: bool):
 
 
 def solve_casadi(problem: Problem, x0, max_iterations: int = 150, progress=None,
-                 stiffness_variables: bool | None = None) -> MethodResult:
+                 stiffness_variables: bool | None = None, elastic: bool = True) -> MethodResult:
     """IPOPT on the full constraint set, the evaluator as a casadi.Callback with the exact adjoint Jacobian;
     epigraph variables carry the max and min; limited-memory Hessian.
 
     Many variables (per plate): the stiffness at every point is a variable tied to the evaluator by an
     equality, so the Jacobian stays sparse and the band is a bound. Few variables (per class): the
-    constraints are written in x directly (a small dense Jacobian)."""
+    constraints are written in x directly (a small dense Jacobian), in elastic mode (_casadi_elastic_nlp)
+    unless `elastic` is False."""
     t0 = time.perf_counter()
     x_start = np.clip(np.asarray(x0, float), problem.lo, problem.hi)
     e0 = problem.evaluate(x_start, gradient=True, sparse=problem.sparse_gradient)
     f_K = stiffness_callback(problem, nonzero_pattern(e0.dK))
     use_k = problem.n > 50 if stiffness_variables is None else stiffness_variables
-    nlp = _casadi_nlp(problem, f_K, use_k)
+    nlp = _casadi_nlp(problem, f_K, use_k, elastic)
     opts = {"ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": max_iterations,
             "ipopt.print_level": 5 if os.environ.get("PADOPT_IPOPT_LOG") else 0, "print_time": False,
             "ipopt.tol": 1e-5, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes", **({"ipopt.print_timing_statistics": "yes"} if os.environ.get("PADOPT_IPOPT_LOG") else {})}
     solver = ca.nlpsol("pads", "ipopt", {"x": nlp.z, "f": nlp.f, "g": nlp.g}, opts)
-    z0, lbz, ubz = _casadi_start(problem, x_start, e0, use_k)
+    z0, lbz, ubz = _casadi_start(problem, x_start, e0, use_k, elastic)
     with IPOPT_LOCK:  # one IPOPT solve at a time in the process (see IPOPT_LOCK)
         sol = solver(x0=z0, lbx=lbz, ubx=ubz, lbg=nlp.lbg, ubg=nlp.ubg)
     stats = solver.stats()
@@ -710,6 +788,11 @@ def solve_casadi(problem: Problem, x0, max_iterations: int = 150, progress=None,
 
 # ---- sequential convex programming ------------------------------------------------------------------------
 STEP_VIOLATION_TOL = 1e-6  # relative constraint violation under which a small step certifies convergence
+# The step model leaves out, in each point's row of dK/dx, the smallest entries whose summed influence over the
+# trust region is within this fraction of K (step_model_jacobian): the linear model of each K_i moves by at
+# most 1e-5 of K_i, which is below the stopping test's resolution (tol = 1e-3 of a merit of about 0.045, i.e.
+# 4.5e-5 in the deviation). Over a trust region of 4 (kN/mm)/m on cn18 it keeps 20,600 of the 45,093 entries.
+STEP_MODEL_TOLERANCE = 1e-5
 # Clarabel on the step problems. QDLDL: measured 5x faster than the supernodal default (2 cores). Gap and
 # feasibility tolerances 1e-6 (default 1e-8) and no equilibration: the step is only a proposal that the exact
 # merit test accepts or not, and the method stops on a predicted improvement of 1e-3 of the merit, so a step
@@ -717,8 +800,10 @@ STEP_VIOLATION_TOL = 1e-6  # relative constraint violation under which a small s
 # iterations per step from 32-67 to 14-25 (total 2.5 -> 1.3 s) and the optimum moves by 3e-7 in the objective
 # (0.0451772 -> 0.0451775, within the stopping tolerance of 4.5e-5); equilibration on, the same tolerances
 # took 21-33 iterations.
+# Iterative refinement off: refining each KKT solve to 1e-13 took 40 % of Clarabel's time on cn18 and the
+# interior-point iterations without it are 1-3 more per step; the optimum moves by 2e-7 in the objective.
 CLARABEL_SETTINGS = {"direct_solve_method": "qdldl", "equilibrate_enable": False, "tol_gap_abs": 1e-6,
-                     "tol_gap_rel": 1e-6, "tol_feas": 1e-6}
+                     "tol_gap_rel": 1e-6, "tol_feas": 1e-6, "iterative_refinement_enable": False}
 
 
 @dataclass(frozen=True)
@@ -820,12 +905,14 @@ def _all_rows(problem: Problem, m: int) -> _Screen:
                    [np.ones(len(i), bool) for i in problem.rails.values()], np.ones(len(problem.pairs), bool), full, full)
 
 
-def step_rows(problem: Problem, K, J, x, radius, screen: bool = True) -> StepRows:
+def step_rows(problem: Problem, K, J, x, radius, screen: bool = True, model_tolerance: float | None = None) -> StepRows:
     """The step problem at x (stiffness K, Jacobian J = dK/dx) in a box trust region of `radius`: each row
     is the first-order model of one constraint (or epigraph) row, with slack on the constraints. Upper
     band rows are linearised in the compliance 1/K (conservative), all ratios in log K. J: a dense array or a
     scipy.sparse matrix (the Problem's sparse dK/dx for many variables); it enters the step sparsely.
-    screen: leave out the rows that cannot bind in the trust region (_screen); the solution is unchanged."""
+    screen: leave out the rows that cannot bind in the trust region (_screen); the solution is unchanged.
+    model_tolerance: the step model's truncation of J (step_model_jacobian; None: STEP_MODEL_TOLERANCE,
+    0: every entry of J)."""
     st = problem.settings
     family = problem.objective.family
     n, m = problem.n, len(K)
@@ -858,7 +945,9 @@ def step_rows(problem: Problem, K, J, x, radius, screen: bool = True) -> StepRow
         rows.add(p, 1.0 / Kp[p], 1.0 - k0[p], t_coef=-1.0, s_coef=0.0)
         rows.add(q, -1.0 / Kp[q], k0[q] - 1.0, t_coef=-1.0, s_coef=0.0)
     nz = isl + 1
-    E = sp.hstack([sp.csr_matrix(rows_divided(J, K_SCALE)), -sp.identity(m), sp.csr_matrix((m, nr + 2))]).tocsr()
+    reach = np.maximum(np.minimum(radius, problem.hi - x), np.minimum(radius, x - problem.lo))
+    J_model = step_model_jacobian(J, K, reach, model_tolerance)
+    E = sp.hstack([rows_divided(J_model, K_SCALE), -sp.identity(m), sp.csr_matrix((m, nr + 2))]).tocsr()
     c = np.zeros(nz)
     c[isl] = 10.0
     if family is not None:
@@ -868,6 +957,30 @@ def step_rows(problem: Problem, K, J, x, radius, screen: bool = True) -> StepRow
     lsq = LeastSquares(K_SCALE / Kp, 1.0 - k0, iy, m) if family is None else None
     step = StepRows(rows.matrix(nz), np.concatenate(rows.h), E, c, lb, ub, lsq)
     return _used_points_only(step, n, m) if screen and lsq is None else step
+
+
+def step_model_jacobian(J, K, reach, tolerance: float | None = None) -> sp.csr_matrix:
+    """The step model's dK/dx: J (dense or sparse, N/m per (kN/mm)/m) without, in each row i, the smallest
+    entries whose summed influence over the trust region, sum_j |J_ij| reach_j / K_i, stays within
+    `tolerance` (STEP_MODEL_TOLERANCE). The linear model of every K_i over the box |dx_j| <= reach_j then
+    differs from the untruncated one by at most tolerance * K_i: a bound, not an estimate. The step
+    problem's cost falls with the entries (each point's entries couple the pads of its row in Clarabel's
+    factor), and a small trust region needs few. reach in (kN/mm)/m, K in N/m."""
+    tolerance = STEP_MODEL_TOLERANCE if tolerance is None else tolerance
+    J = sp.csr_matrix(J)
+    if tolerance <= 0 or J.nnz == 0:
+        return J
+    rows = np.repeat(np.arange(J.shape[0]), np.diff(J.indptr))
+    influence = np.abs(J.data) * reach[J.indices] / K[rows]
+    order = np.lexsort((influence, rows))  # by row, then ascending influence
+    cumulative = np.cumsum(influence[order])
+    start = np.concatenate([[0.0], cumulative])[J.indptr[:-1]]  # the cumulative sum before each row
+    dropped = np.zeros(J.nnz, bool)
+    dropped[order] = cumulative - start[rows[order]] <= tolerance
+    data = np.where(dropped, 0.0, J.data)
+    out = sp.csr_matrix((data, J.indices.copy(), J.indptr.copy()), shape=J.shape)
+    out.eliminate_zeros()
+    return out
 
 
 def _used_points_only(step: StepRows, n: int, m: int) -> StepRows:

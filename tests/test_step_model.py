@@ -1,0 +1,116 @@
+"""The convex method's truncated step model (step_model_jacobian) and IPOPT's elastic class problem."""
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from padopt.optimise.classes import class_problem, continuous_problem, continuous_start, discretise
+from padopt.optimise.methods import (
+    STEP_MODEL_TOLERANCE,
+    _solve_step,
+    solve_casadi,
+    solve_convex,
+    step_model_jacobian,
+    step_rows,
+)
+from padopt.optimise.problem import Settings, violation
+
+
+@pytest.fixture(scope="module")
+def cn18_gradient(cn18_evaluator):
+    """(problem, x, evaluation with the kept sparse dK/dx) at the convex start on cn18."""
+    s = Settings()
+    problem = continuous_problem(cn18_evaluator, s)
+    x = continuous_start(cn18_evaluator, s)
+    return problem, x, problem.evaluate(x, gradient=True, sparse=True)
+
+
+def _reach(problem, x, radius):
+    return np.maximum(np.minimum(radius, problem.hi - x), np.minimum(radius, x - problem.lo))
+
+
+def _row_influence(J, K, reach):
+    """Per row, sum_j |J_ij| reach_j / K_i (dense, independent of the truncation's sorting)."""
+    return np.asarray(abs(sp.csr_matrix(J)) @ reach).ravel() / K
+
+
+@pytest.mark.parametrize("radius", (100.0, 20.0, 2.0))
+def test_the_step_model_leaves_out_at_most_its_tolerance_of_each_stiffness_over_the_trust_region(cn18_gradient, radius):
+    problem, x, e = cn18_gradient
+    reach = _reach(problem, x, radius)
+    J = sp.csr_matrix(e.dK)
+    model = step_model_jacobian(J, e.K, reach)
+    left_out = _row_influence(J - model, e.K, reach)
+    assert left_out.max() <= STEP_MODEL_TOLERANCE * (1 + 1e-12)
+    # and the worst move in the box of what is left out, at the corner that adds every entry's sign
+    corner = np.sign(np.asarray((J - model).todense())) * reach[None, :]
+    worst = np.abs(np.asarray((J - model).multiply(corner).sum(axis=1)).ravel()) / e.K
+    assert worst.max() <= STEP_MODEL_TOLERANCE * (1 + 1e-12)
+
+
+def test_the_step_model_keeps_the_largest_entries_of_each_row(cn18_gradient):
+    """Adding back the largest entry left out of a row would exceed the tolerance: nothing more is dropped
+    than the bound allows, and every kept entry is at least as large as every dropped one."""
+    problem, x, e = cn18_gradient
+    reach = _reach(problem, x, 20.0)
+    J = sp.csr_matrix(e.dK)
+    model = step_model_jacobian(J, e.K, reach)
+    A = sp.csr_matrix(abs(J).multiply(reach[None, :]).multiply(1.0 / e.K[:, None]))
+    kept = sp.csr_matrix(abs(model).multiply(reach[None, :]).multiply(1.0 / e.K[:, None]))
+    dropped = A - kept
+    for i in np.flatnonzero(np.diff(dropped.indptr) > 0)[::50]:
+        d = dropped.data[dropped.indptr[i]:dropped.indptr[i + 1]]
+        k = kept.data[kept.indptr[i]:kept.indptr[i + 1]]
+        assert d.max() <= k.min()
+        if len(k):
+            assert d.sum() + k.min() > STEP_MODEL_TOLERANCE
+
+
+def test_the_step_model_needs_fewer_entries_in_a_smaller_trust_region(cn18_gradient):
+    problem, x, e = cn18_gradient
+    counts = [step_model_jacobian(e.dK, e.K, _reach(problem, x, r)).nnz for r in (2.0, 20.0, 100.0)]
+    assert counts[0] < counts[1] <= counts[2] < sp.csr_matrix(e.dK).nnz
+
+
+def test_a_tolerance_of_zero_keeps_every_entry(cn18_gradient):
+    problem, x, e = cn18_gradient
+    model = step_model_jacobian(e.dK, e.K, _reach(problem, x, 20.0), 0.0)
+    assert abs(model - sp.csr_matrix(e.dK)).max() == 0.0
+
+
+@pytest.mark.parametrize("radius", (20.0, 2.0))
+def test_the_truncated_step_problem_has_the_whole_models_optimal_value_within_the_tolerance(cn18_gradient, radius):
+    """Each row moves by at most tol * K_i / Kp_i in deviation units (tol * (1 + tol) in log units); the
+    epigraph rows' multipliers sum to the cost of t (1) and the constraint rows' to at most the slack's
+    cost (10), so by LP duality the optimal value moves by at most 11 * tol * max(K / Kp)."""
+    problem, x, e = cn18_gradient
+    whole = _solve_step(step_rows(problem, e.K, e.dK, x, radius, model_tolerance=0.0), x, problem.regularisation)[0]
+    cut = _solve_step(step_rows(problem, e.K, e.dK, x, radius), x, problem.regularisation)[0]
+    bound = 11 * STEP_MODEL_TOLERANCE * float(np.max(e.K / problem.K_plain)) + 1e-6  # + Clarabel's gap tolerance
+    assert abs(cut.value - whole.value) <= bound
+
+
+# ---- IPOPT's class problem in elastic mode -------------------------------------------------------------
+@pytest.fixture(scope="module")
+def infeasible_class_problem(cn18_evaluator):
+    """cn18's 6-class problem from the convex continuous optimum: the default ratio limit cannot be met."""
+    s = Settings()
+    continuous = solve_convex(continuous_problem(cn18_evaluator, s), continuous_start(cn18_evaluator, s))
+    runs = tuple(discretise(cn18_evaluator.layout, continuous.x, s.max_classes, s.min_run))
+    x0 = np.clip([run.value for run in runs], s.grid_lo, s.grid_hi)
+    return (lambda: class_problem(cn18_evaluator, s, runs)), x0
+
+
+def test_ipopt_ends_an_infeasible_class_problem_where_the_convex_method_does(infeasible_class_problem):
+    """The elastic slack turns infeasibility into a least-violation optimum (IPOPT succeeds instead of
+    detecting infeasibility); the convex method's exact-merit trust region reaches the same design."""
+    make, x0 = infeasible_class_problem
+    ipopt_problem, convex_problem = make(), make()
+    ipopt = solve_casadi(ipopt_problem, x0)
+    convex = solve_convex(convex_problem, x0)
+    assert ipopt.message == "Solve_Succeeded"
+    K_i, K_c = ipopt_problem.evaluate(ipopt.x).K, convex_problem.evaluate(convex.x).K
+    assert violation(ipopt_problem.margins(K_i), relative=True) > 1e-3  # infeasible indeed
+    assert ipopt_problem.objective_value(K_i) == pytest.approx(convex_problem.objective_value(K_c), rel=1e-5)
+    assert violation(ipopt_problem.margins(K_i), relative=True) == pytest.approx(
+        violation(convex_problem.margins(K_c), relative=True), rel=1e-3)
+    assert ipopt_problem.penalised(ipopt.x) <= convex_problem.penalised(convex.x) + 1e-5
