@@ -5,7 +5,10 @@
    objective and the largest pad difference between the two optima, the entries and the certificate;
 2. Clarabel's step tolerance: the convex continuous stage with CLARABEL_SETTINGS against Clarabel's defaults
    (QDLDL only), both on the kept gradient: wall and interior-point iterations per step;
-3. the full-resolution re-check's compliance at the binding points: the loaded block and one forward sweep
+3. the step model truncated at STEP_MODEL_TOLERANCE (every entry of the kept gradient as the baseline),
+   Clarabel's iterative refinement off (on as the baseline), and IPOPT's elastic class problem (hard rows
+   as the baseline), each on cn18;
+4. the full-resolution re-check's compliance at the binding points: the loaded block and one forward sweep
    per point (FullModel.compliance) against the whole stiffness factored and SuperLU's solves of the unit
    loads (the previous path), on one model; and the model's construction with the beams' exact zeros left
    out against the assembly that keeps them (the previous element_entries), results checked to 1e-10.
@@ -32,8 +35,8 @@ from padopt.fe.evaluator import Evaluator
 from padopt.files import write_text_atomic
 from padopt.fe.full import FullModel, superlu_inverse_diagonal, W
 from padopt.layout.load import load_layout
-from padopt.optimise.classes import continuous_problem, continuous_start
-from padopt.optimise.problem import GRADIENT_TOLERANCE, Settings
+from padopt.optimise.classes import class_problem, continuous_problem, continuous_start, discretise
+from padopt.optimise.problem import GRADIENT_TOLERANCE, Settings, violation
 from padopt.optimise.run import StudyFullModel, verification
 from machine_info import machine
 
@@ -99,6 +102,100 @@ def clarabel_tolerance(ev, repeats: int) -> dict:
             "objective_difference": abs(objective["step"] - objective["default"])}
 
 
+def _alternate(repeats: int, variants: dict, run) -> dict:
+    """run(label) for each label of variants (label -> setter) in turn, `repeats` times: label -> runs."""
+    runs = {label: [] for label in variants}
+    for _ in range(repeats):
+        for label, setter in variants.items():
+            with setter():
+                runs[label].append(run(label))
+    return runs
+
+
+class _Setting:
+    """A context that sets module.name to value and restores it."""
+
+    def __init__(self, module, name, value):
+        self.module, self.name, self.value = module, name, value
+
+    def __call__(self):
+        return self
+
+    def __enter__(self):
+        self.saved = getattr(self.module, self.name)
+        setattr(self.module, self.name, self.value)
+
+    def __exit__(self, *exc):
+        setattr(self.module, self.name, self.saved)
+
+
+def step_model(ev, repeats: int) -> dict:
+    """The convex continuous stage with the step model truncated at STEP_MODEL_TOLERANCE against every
+    entry of the kept gradient in the step problem (tolerance 0), with CLARABEL_SETTINGS as they are."""
+    entries: dict = {}
+    original = methods.step_model_jacobian
+
+    def counted(label):
+        def model(J, K, reach, tolerance=None):
+            out = original(J, K, reach, tolerance)
+            entries.setdefault(label, []).append(out.nnz)
+            return out
+        return model
+
+    variants = {"whole": _Setting(methods, "STEP_MODEL_TOLERANCE", 0.0),
+                "truncated": _Setting(methods, "STEP_MODEL_TOLERANCE", methods.STEP_MODEL_TOLERANCE)}
+
+    def run(label):
+        entries[label] = []
+        with _Setting(methods, "step_model_jacobian", counted(label))():
+            return _continuous(ev, "convex", GRADIENT_TOLERANCE)
+
+    runs = _alternate(repeats, variants, run)
+    med = {k: statistics.median(r["wall_s"] for r in v) for k, v in runs.items()}
+    w, c = runs["whole"][-1], runs["truncated"][-1]
+    return {"whole_s": med["whole"], "truncated_s": med["truncated"], "ratio": med["whole"] / med["truncated"],
+            "evaluation_s": statistics.median(r["evaluation_s"] for r in runs["truncated"]),
+            "iterations": [w["iterations"], c["iterations"]], "objective_difference": abs(c["objective"] - w["objective"]),
+            "max_pad_difference": float(np.abs(c["x"] - w["x"]).max()),
+            "entries_per_step": {k: [int(v) for v in e] for k, e in entries.items()}}
+
+
+def refinement(ev, repeats: int) -> dict:
+    """The convex continuous stage with Clarabel's iterative refinement (its default) against without it
+    (CLARABEL_SETTINGS), the step model truncated in both."""
+    off = dict(methods.CLARABEL_SETTINGS)
+    on = {**off, "iterative_refinement_enable": True}
+    variants = {"refined": _Setting(methods, "CLARABEL_SETTINGS", on), "unrefined": _Setting(methods, "CLARABEL_SETTINGS", off)}
+    runs = _alternate(repeats, variants, lambda label: _continuous(ev, "convex", GRADIENT_TOLERANCE))
+    med = {k: statistics.median(r["wall_s"] for r in v) for k, v in runs.items()}
+    a, b = runs["refined"][-1], runs["unrefined"][-1]
+    return {"refined_s": med["refined"], "unrefined_s": med["unrefined"], "ratio": med["refined"] / med["unrefined"],
+            "iterations": [a["iterations"], b["iterations"]], "objective_difference": abs(a["objective"] - b["objective"])}
+
+
+def elastic_classes(ev, repeats: int) -> dict:
+    """IPOPT on cn18's 6-class problem (the segmentation of the convex continuous optimum; the default ratio
+    limit cannot be met): hard rows (elastic=False, before this change) against the elastic formulation."""
+    s = Settings()
+    x_continuous = methods.solve_convex(continuous_problem(ev, s), continuous_start(ev, s)).x
+    runs = tuple(discretise(ev.layout, x_continuous, s.max_classes, s.min_run))
+    x0 = np.clip([r.value for r in runs], s.grid_lo, s.grid_hi)
+    out = {True: [], False: []}
+    for _ in range(repeats):
+        for elastic in (False, True):
+            p = class_problem(ev, s, runs)
+            t = time.perf_counter()
+            r = methods.solve_casadi(p, x0, elastic=elastic)
+            wall = time.perf_counter() - t
+            K = p.evaluate(r.x).K
+            out[elastic].append({"wall_s": wall, "iterations": r.iterations, "status": r.message,
+                                 "evaluations": p.n_evaluations, "objective": p.objective_value(K),
+                                 "violation": violation(p.margins(K), relative=True), "penalised": p.penalised(r.x)})
+    med = {k: statistics.median(r["wall_s"] for r in v) for k, v in out.items()}
+    return {"hard_s": med[False], "elastic_s": med[True], "ratio": med[False] / med[True],
+            "hard": out[False][-1], "elastic": out[True][-1]}
+
+
 def full_recheck(ev, repeats: int) -> dict:
     p = continuous_problem(ev, Settings())
     x = continuous_start(ev, Settings())
@@ -149,7 +246,9 @@ def main():
     ev = Evaluator(load_layout("cn18"))
     continuous_problem(ev, Settings()).evaluate(continuous_start(ev, Settings()), gradient=True, sparse=True)  # compile
     out = {"machine": machine(), "kept_gradient": kept_gradient(ev, a.repeats, ("convex",) if a.quick else ("convex", "casadi")),
-           "clarabel": clarabel_tolerance(ev, a.repeats), "full_recheck": full_recheck(ev, a.repeats)}
+           "clarabel": clarabel_tolerance(ev, a.repeats), "step_model": step_model(ev, a.repeats),
+           "refinement": refinement(ev, a.repeats), "elastic_classes": elastic_classes(ev, a.repeats),
+           "full_recheck": full_recheck(ev, a.repeats)}
     out["machine_end"] = machine()["load"]
     m = out["machine"]
     print(f"machine: nproc {m['nproc']}, {m['cpu']}, load {m['load']} -> {out['machine_end']}; {a.repeats} alternating runs, medians")
@@ -162,6 +261,21 @@ def main():
     print(f"Clarabel step tolerance, convex continuous stage: defaults {c['default_s']:.2f} s, CLARABEL_SETTINGS "
           f"{c['step_s']:.2f} s, ratio {c['ratio']:.2f}; interior-point iterations per step {c['ipm_iterations']}; "
           f"objective difference {c['objective_difference']:.1e}")
+    c = out["step_model"]
+    print(f"step model truncated at STEP_MODEL_TOLERANCE, convex continuous stage: every entry {c['whole_s']:.2f} s, "
+          f"truncated {c['truncated_s']:.2f} s, ratio {c['ratio']:.2f} (in the evaluator {c['evaluation_s']:.2f} s); "
+          f"iterations {c['iterations']}; objective difference {c['objective_difference']:.1e}, pads within "
+          f"{c['max_pad_difference']:.2f} (kN/mm)/m; step entries {c['entries_per_step']}")
+    c = out["refinement"]
+    print(f"Clarabel's iterative refinement, convex continuous stage: on {c['refined_s']:.2f} s, off {c['unrefined_s']:.2f} s, "
+          f"ratio {c['ratio']:.2f}; iterations {c['iterations']}; objective difference {c['objective_difference']:.1e}")
+    c = out["elastic_classes"]
+    for label in ("hard", "elastic"):
+        r = c[label]
+        print(f"IPOPT, cn18 6-class problem, {label} rows: {r['wall_s']:.2f} s, {r['iterations']} iterations, "
+              f"{r['evaluations']} evaluations, {r['status']}; objective {r['objective']:.6f}, relative violation "
+              f"{r['violation']:.3e}, penalised {r['penalised']:.6f}")
+    print(f"  ratio (hard / elastic, medians) {c['ratio']:.2f}")
     f = out["full_recheck"]
     print(f"full re-check ({f['points']} points, {f['n_dof']} DOFs): whole factor + SuperLU solves {f['whole_solve_s']:.2f} s, "
           f"loaded block + forward sweeps {f['block_solve_s']:.2f} s, ratio {f['solve_ratio']:.2f}; construction with "
