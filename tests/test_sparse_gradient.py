@@ -158,3 +158,21 @@ def test_the_methods_give_the_same_rows_and_aggregates_from_the_sparse_gradient(
     assert (pattern != nonzero_pattern(dense.dK)).nnz == 0
     rows, cols = pattern.indices, np.repeat(np.arange(pattern.shape[1]), np.diff(pattern.indptr))
     assert np.array_equal(entries_at(sparse.dK, rows, cols), entries_at(dense.dK, rows, cols))
+
+
+def test_the_ipopt_jacobian_callback_gathers_the_entries_that_entries_at_finds(cn18_evaluator):
+    """The callback's permutation, found once per CSR pattern, gives entries_at's numbers at a second design
+    with the same (kept) pattern, and is found again for a different pattern (the whole window)."""
+    from padopt.optimise.methods import K_SCALE, _StiffnessJacobian, entries_at, nonzero_pattern, rows_divided
+    from padopt.optimise.methods import stiffness_callback
+
+    problem = continuous_problem(cn18_evaluator, Settings())
+    rng = np.random.default_rng(8)
+    xs = [rng.uniform(60.0, 160.0, problem.n) for _ in range(2)]
+    window = rows_divided(problem.evaluate(xs[0], gradient=True, sparse=True, kept_only=False).dK, K_SCALE)
+    callback = stiffness_callback(problem, nonzero_pattern(window))
+    jacobian = _StiffnessJacobian("j", problem, callback.sparsity, callback.rows, callback.cols)
+    for x in xs:
+        kept = rows_divided(problem.evaluate(x, gradient=True, sparse=True).dK, K_SCALE)
+        assert np.array_equal(jacobian._entries(kept), entries_at(kept, callback.rows, callback.cols))
+    assert np.array_equal(jacobian._entries(window), entries_at(window, callback.rows, callback.cols))
