@@ -114,3 +114,25 @@ def test_ipopt_ends_an_infeasible_class_problem_where_the_convex_method_does(inf
     assert violation(ipopt_problem.margins(K_i), relative=True) == pytest.approx(
         violation(convex_problem.margins(K_c), relative=True), rel=1e-3)
     assert ipopt_problem.penalised(ipopt.x) <= convex_problem.penalised(convex.x) + 1e-5
+
+
+@pytest.mark.parametrize("objective", ("maxdev", "rms", "ratio"))
+def test_elastic_ipopt_meets_the_convex_merit_on_limits_no_class_design_can_meet(one_stiff_pad, objective):
+    """Every objective's elastic rows (the band as t <= band + s or as |dev| <= band + s, the variation's
+    epigraph beside the ratio rows): with a band of 1 % and a ratio of 1.01 out of reach of 3 classes,
+    IPOPT succeeds and its penalised merit is no worse than the convex method's."""
+    from padopt.design.model import design_plates
+    from padopt.fe.evaluator import Evaluator
+
+    layout = one_stiff_pad[0]
+    evaluator = Evaluator(layout)
+    s = Settings(band=0.01, ratio_max=1.01, objective=objective, max_classes=3, min_run=1)
+    x = np.random.default_rng(3).uniform(60.0, 160.0, len(design_plates(layout)))
+    runs = tuple(discretise(layout, x, 3, 1))
+    x0 = np.array([run.value for run in runs])
+    ipopt_problem, convex_problem = class_problem(evaluator, s, runs), class_problem(evaluator, s, runs)
+    ipopt = solve_casadi(ipopt_problem, x0)
+    convex = solve_convex(convex_problem, x0)
+    assert ipopt.message == "Solve_Succeeded"
+    assert violation(ipopt_problem.margins(ipopt_problem.evaluate(ipopt.x).K), relative=True) > 1e-3
+    assert ipopt_problem.penalised(ipopt.x) <= convex_problem.penalised(convex.x) + 1e-4

@@ -626,6 +626,16 @@ class _Nlp:
     n_rails: int
 
 
+def _casadi_objective(problem: Problem, x, dev, t):
+    """The objective (rms of dev, or the epigraph variable t of its family's worst value) plus the
+    regularisation, x in (kN/mm)/m."""
+    f = ca.sqrt(ca.sumsqr(dev) / dev.numel() + 1e-12) if problem.objective.family is None else t
+    reg = problem.regularisation
+    if reg.weight:
+        f = f + reg.weight * ca.sumsqr((x - ca.DM(reg.x_ref)) / ca.DM(reg.x_ref)) / problem.n
+    return f
+
+
 def _casadi_nlp(problem: Problem, f_K, use_k: bool, elastic: bool = True) -> _Nlp:
     """Every constraint row; epigraph variables a (log of each rail's minimum stiffness) and t (the
     objective's family worst value). use_k: the K variables (many plates); else the rows in x, elastic
@@ -666,10 +676,7 @@ def _casadi_nlp(problem: Problem, f_K, use_k: bool, elastic: bool = True) -> _Nl
         g += [dev - t, -dev - t]
         lbg += [-np.inf] * (2 * m)
         ubg += [0.0] * (2 * m)
-    f = ca.sqrt(ca.sumsqr(dev) / m + 1e-12) if family is None else t
-    reg = problem.regularisation
-    if reg.weight:
-        f = f + reg.weight * ca.sumsqr((x - ca.DM(reg.x_ref)) / ca.DM(reg.x_ref)) / problem.n
+    f = _casadi_objective(problem, x, dev, t)
     z = ca.vertcat(xs_, Kv, a, t) if use_k else ca.vertcat(xs_, a, t)
     return _Nlp(z, f, ca.vertcat(*g), np.array(lbg, float), np.array(ubg, float), len(rails))
 
@@ -715,10 +722,7 @@ def _casadi_elastic_nlp(problem: Problem, f_K) -> _Nlp:
     if len(problem.pairs):
         rows(logK[problem.pairs[:, 0].tolist()] - logK[problem.pairs[:, 1].tolist()] - slack, -np.inf, log_r,
              len(problem.pairs))
-    f = ca.sqrt(ca.sumsqr(dev) / m + 1e-12) if family is None else t
-    reg = problem.regularisation
-    if reg.weight:
-        f = f + reg.weight * ca.sumsqr((x - ca.DM(reg.x_ref)) / ca.DM(reg.x_ref)) / problem.n
+    f = _casadi_objective(problem, x, dev, t)
     f = f + PENALTY * slack
     return _Nlp(ca.vertcat(xs_, a, t, slack), f, ca.vertcat(*g), np.array(lbg, float), np.array(ubg, float),
                 len(rails))
