@@ -24,7 +24,7 @@ from taylor import assert_taylor
 from padopt.design.model import design_plates
 from padopt.fe.evaluator import Evaluator
 from padopt.layout.export import layout_to_toml
-from padopt.optimise.classes import class_problem, default_moduli, discretise
+from padopt.optimise.classes import class_problem, continuous_problem, default_moduli, discretise
 from padopt.optimise.methods import (
     K_SCALE,
     METHODS,
@@ -363,6 +363,42 @@ def test_the_study_s_shared_full_model_re_checks_as_a_model_of_the_binding_point
         for family, margin in alone.margins_full.items():
             assert read.margins_full[family]["worst"] == pytest.approx(margin["worst"], rel=1e-8)
     assert shared.model() is shared.model()
+
+
+def test_the_full_model_built_beside_the_optimiser_is_the_model_built_in_turn(stiff_problem):
+    """StudyFullModel.prefetch builds on a thread of its own: the model it hands over has the stiffness
+    matrix of one built in the caller's thread, bit for bit, and is built once."""
+    from padopt.optimise.run import StudyFullModel
+
+    problem = stiff_problem[0]
+    prefetched = StudyFullModel(problem).prefetch()
+    in_turn = StudyFullModel(problem).model()
+    k = problem.moduli(np.full(problem.n, 75.0))
+    model = prefetched.model()
+    assert model is prefetched.model() and prefetched.prefetch().model() is model
+    assert abs(model.stiffness(k) - in_turn.stiffness(k)).max() == 0.0
+
+
+def test_a_full_model_that_fails_to_build_beside_the_optimiser_raises_where_it_is_read(stiff_problem, monkeypatch):
+    from padopt.optimise import run
+
+    def broken(*args, **kwargs):
+        raise MemoryError("full model: out of memory (test)")
+
+    monkeypatch.setattr(run, "FullModel", broken)
+    shared = run.StudyFullModel(stiff_problem[0]).prefetch()
+    with pytest.raises(MemoryError, match="test"):
+        shared.model()
+
+
+def test_the_prefetched_full_model_serves_the_study_s_class_problems_only(stiff_problem, cn18_evaluator):
+    from padopt.optimise.run import StudyFullModel
+
+    problem, lay, _ = stiff_problem
+    shared = StudyFullModel(problem)
+    runs = discretise(lay, np.random.default_rng(3).uniform(60.0, 160.0, problem.n), 3, 1)
+    assert shared.serves(class_problem(problem.evaluator, problem.settings, runs))
+    assert not shared.serves(continuous_problem(cn18_evaluator, Settings()))
 
 
 @pytest.mark.parametrize("method", ["convex", "casadi"])

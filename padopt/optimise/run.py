@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
@@ -113,11 +113,13 @@ class Study:
 
 
 # ---- stages ----------------------------------------------------------------------------------------------
-def continuous_stage(evaluator: Evaluator, settings: Settings, method: str, progress=None) -> ContinuousResult:
-    """One pad per design plate (regularised towards the ordinary pad), from the layout's own pads."""
+def continuous_stage(evaluator: Evaluator, settings: Settings, method: str, progress=None,
+                     problem: Problem | None = None) -> ContinuousResult:
+    """One pad per design plate (regularised towards the ordinary pad), from the layout's own pads.
+    problem: the continuous problem, if already built (continuous_problem(evaluator, settings))."""
     say = progress or _quiet
     t0 = time.perf_counter()
-    problem = continuous_problem(evaluator, settings)
+    problem = continuous_problem(evaluator, settings) if problem is None else problem
     say(f"{method}: continuous problem, {problem.n} plate pads, {len(problem.points)} points")
     result = METHODS[method](problem, continuous_start(evaluator, settings), progress=say)
     return ContinuousResult(problem, result, time.perf_counter() - t0)
@@ -196,17 +198,37 @@ def design_classes(evaluator: Evaluator, settings: Settings, x_continuous, metho
 class StudyFullModel:
     """The full-resolution model of one study, built on first use with every point of the problem as a
     mesh node, so that each re-check of the study (the relaxed design's, its loosened limits', the final
-    design's) reads its binding points from one model (the construction is most of a re-check's time)."""
+    design's) reads its binding points from one model (the construction is most of a re-check's time).
+    prefetch() builds it on a thread of its own while the optimiser runs: the model depends on the layout
+    and the points only, and its construction (numpy and scipy, which release the GIL) overlaps the
+    continuous stage, whose solvers keep one core busy."""
 
     def __init__(self, problem: Problem):
         self.layout = problem.layout
         o = problem.evaluator.model.outputs
         self.points = [(o.rail_names[o.rail[i]], float(o.x[i])) for i in problem.evaluator.point_output[problem.points]]
         self._model: FullModel | None = None
+        self._building: Future | None = None
+
+    def prefetch(self) -> StudyFullModel:
+        """Start building the model on a background thread (model() then waits for it); returns self."""
+        if self._model is None and self._building is None:
+            pool = ThreadPoolExecutor(1, thread_name_prefix="full-model")
+            self._building = pool.submit(FullModel, self.layout, points=self.points)
+            pool.shutdown(wait=False)
+        return self
+
+    def serves(self, problem: Problem) -> bool:
+        """Whether the model's nodes are the points of `problem` (the study's other Problems share them)."""
+        return StudyFullModel(problem).points == self.points and problem.layout is self.layout
 
     def model(self) -> FullModel:
         if self._model is None:
-            self._model = FullModel(self.layout, points=self.points)
+            if self._building is not None:
+                self._model = self._building.result()  # a failed build raises here, in the caller's thread
+                self._building = None
+            else:
+                self._model = FullModel(self.layout, points=self.points)
         return self._model
 
 
@@ -397,18 +419,21 @@ def _relaxed_entry(evaluator: Evaluator, r: Relaxation, design: Design) -> dict:
 
 def optimise(evaluator: Evaluator, method: str = "convex", settings: Settings | None = None, full_check: bool = True,
              global_search: bool = False, progress=None, name: str | None = None, relax: bool = True,
-             second_start: bool = True) -> Study:
+             second_start: bool = True, prefetch_full_model: bool = True) -> Study:
     """Run the whole study on the evaluator's layout; progress(message) reports each stage and step.
 
     If the limits cannot be met and relax is True, the summary also holds `tightest_feasible`: the tightest
     band and ratio the classes can meet, and `Study.relaxed` that design. second_start: the discrete step also
-    starts from one class fewer (design_classes)."""
+    starts from one class fewer (design_classes). prefetch_full_model: build the re-check's full model on a
+    thread of its own from the start (StudyFullModel.prefetch), else at the first re-check."""
     if method not in METHODS:
         raise InputError(f"unknown method '{method}' (one of {', '.join(METHODS)})", entry="--method")
     settings = settings or Settings()
     say = progress or _quiet
     t0 = time.perf_counter()
-    cont = continuous_stage(evaluator, settings, method, say)
+    problem = continuous_problem(evaluator, settings)
+    prefetched = StudyFullModel(problem).prefetch() if full_check and prefetch_full_model else None
+    cont = continuous_stage(evaluator, settings, method, say, problem)
     stages = {"continuous": cont.wall_s}
     t_stage = time.perf_counter()
     final = design_classes(evaluator, settings, cont.result.x, method, say, global_search, second_start)
@@ -426,7 +451,8 @@ def optimise(evaluator: Evaluator, method: str = "convex", settings: Settings | 
                "iterations": {"continuous": cont.result.iterations, **final.iterations},
                "evaluations": cont.problem.n_evaluations + final.evaluations, "classes": head["classes"]}
     relaxed = None
-    shared = StudyFullModel(final.problem)  # built at the first re-check, read by every later one
+    # one model for every re-check of the study, built beside the optimiser (or at the first re-check)
+    shared = prefetched if prefetched is not None and prefetched.serves(final.problem) else StudyFullModel(final.problem)
     if not head["feasible"]:
         summary["infeasible_report"] = _infeasible_report(head["margins"])
         if relax:
