@@ -804,8 +804,9 @@ STEP_MODEL_TOLERANCE = 1e-5
 # iterations per step from 32-67 to 14-25 (total 2.5 -> 1.3 s) and the optimum moves by 3e-7 in the objective
 # (0.0451772 -> 0.0451775, within the stopping tolerance of 4.5e-5); equilibration on, the same tolerances
 # took 21-33 iterations.
-# Iterative refinement off: refining each KKT solve to 1e-13 took 40 % of Clarabel's time on cn18 and the
-# interior-point iterations without it are 1-3 more per step; the optimum moves by 2e-7 in the objective.
+# Iterative refinement off: refining each KKT solve to 1e-13 took 37 % of Clarabel's time on cn18 (1.63 -> 1.03 s
+# over the continuous stage's 8 steps), and without it a step takes 1-3 more interior-point iterations; the
+# optimum moves by 2e-7 in the objective (the stage: 1.69 -> 1.30 s, benchmarks/bench_optimiser_stages.py).
 CLARABEL_SETTINGS = {"direct_solve_method": "qdldl", "equilibrate_enable": False, "tol_gap_abs": 1e-6,
                      "tol_gap_rel": 1e-6, "tol_feas": 1e-6, "iterative_refinement_enable": False}
 
