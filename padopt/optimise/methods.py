@@ -636,6 +636,30 @@ def _casadi_objective(problem: Problem, x, dev, t):
     return f
 
 
+@dataclass(frozen=True)
+class _Symbols:
+    """IPOPT's variables and the expressions every formulation builds its rows from."""
+
+    xs: ca.MX  # pad moduli / X_SCALE: O(1) for the quasi-Newton model
+    x: ca.MX  # pad moduli ((kN/mm)/m)
+    Kv: ca.MX  # stiffness / K_SCALE at every point: variables (use_k) or the callback's values
+    a: ca.MX  # per rail, the log of its minimum stiffness
+    t: ca.MX  # the objective family's worst value
+    dev: ca.MX  # K / K_plain - 1
+    logK: ca.MX
+    rails: list
+
+
+def _casadi_symbols(problem: Problem, f_K, use_k: bool) -> _Symbols:
+    xs = ca.MX.sym("x", problem.n)
+    x = xs * X_SCALE
+    Kv = ca.MX.sym("K", len(problem.points)) if use_k else f_K(x)
+    rails = list(problem.rails.values())
+    K = Kv * K_SCALE
+    return _Symbols(xs, x, Kv, ca.MX.sym("a", len(rails)), ca.MX.sym("t"), K / ca.DM(problem.K_plain) - 1,
+                    ca.log(K), rails)
+
+
 def _casadi_nlp(problem: Problem, f_K, use_k: bool, elastic: bool = True) -> _Nlp:
     """Every constraint row; epigraph variables a (log of each rail's minimum stiffness) and t (the
     objective's family worst value). use_k: the K variables (many plates); else the rows in x, elastic
@@ -645,15 +669,8 @@ def _casadi_nlp(problem: Problem, f_K, use_k: bool, elastic: bool = True) -> _Nl
     s = problem.settings
     family = problem.objective.family
     m = len(problem.points)
-    xs_ = ca.MX.sym("x", problem.n)  # pad moduli / X_SCALE: O(1) for the quasi-Newton model
-    x = xs_ * X_SCALE
-    Kv = ca.MX.sym("K", m) if use_k else f_K(x)  # stiffness / K_SCALE at every point
-    rails = list(problem.rails.values())
-    a = ca.MX.sym("a", len(rails))
-    t = ca.MX.sym("t")
-    K = Kv * K_SCALE
-    dev = K / ca.DM(problem.K_plain) - 1
-    logK = ca.log(K)
+    v = _casadi_symbols(problem, f_K, use_k)
+    xs_, x, Kv, a, t, dev, logK, rails = v.xs, v.x, v.Kv, v.a, v.t, v.dev, v.logK, v.rails
     if use_k:
         g, lbg, ubg = [Kv - f_K(x)], [0.0] * m, [0.0] * m  # the band is a bound on the K variables
     else:
@@ -691,15 +708,9 @@ def _casadi_elastic_nlp(problem: Problem, f_K) -> _Nlp:
     st = problem.settings
     family = problem.objective.family
     m = len(problem.points)
-    xs_ = ca.MX.sym("x", problem.n)
-    x = xs_ * X_SCALE
-    rails = list(problem.rails.values())
-    a = ca.MX.sym("a", len(rails))
-    t = ca.MX.sym("t")
+    v = _casadi_symbols(problem, f_K, use_k=False)
+    xs_, x, a, t, dev, logK, rails = v.xs, v.x, v.a, v.t, v.dev, v.logK, v.rails
     slack = ca.MX.sym("s")
-    K = f_K(x) * K_SCALE
-    dev = K / ca.DM(problem.K_plain) - 1
-    logK = ca.log(K)
     log_r = float(np.log(st.ratio_max))
     g, lbg, ubg = [], [], []
 
@@ -744,17 +755,15 @@ def _casadi_start(problem: Problem, x_start, e0, use_k: bool, elastic: bool = Tr
         z0 = np.concatenate([x_start / X_SCALE, np.clip(e0.K / K_SCALE, band_lo, band_hi), a0, [t_start]])
         lbz = np.concatenate([problem.lo / X_SCALE, band_lo, free[0], [0.0]])
         ubz = np.concatenate([problem.hi / X_SCALE, band_hi, free[1], [np.inf]])
-    elif elastic:  # the slack starts at the start's worst violation (in the rows' units)
-        margins = problem.margins(e0.K)
-        s0 = max([0.0, -margins["band"]["margin"]]
-                 + [np.log(m["worst"] / m["limit"]) for m in (margins["variation"], margins["inner_to_stock"])])
-        z0 = np.concatenate([x_start / X_SCALE, a0, [t_start], [s0]])
-        lbz = np.concatenate([problem.lo / X_SCALE, free[0], [0.0], [0.0]])
-        ubz = np.concatenate([problem.hi / X_SCALE, free[1], [np.inf], [np.inf]])
     else:
         z0 = np.concatenate([x_start / X_SCALE, a0, [t_start]])
         lbz = np.concatenate([problem.lo / X_SCALE, free[0], [0.0]])
         ubz = np.concatenate([problem.hi / X_SCALE, free[1], [np.inf]])
+        if elastic:  # the slack s >= 0 starts at the start's worst violation (in the rows' units)
+            margins = problem.margins(e0.K)
+            s0 = max([0.0, -margins["band"]["margin"]]
+                     + [np.log(m["worst"] / m["limit"]) for m in (margins["variation"], margins["inner_to_stock"])])
+            z0, lbz, ubz = np.append(z0, s0), np.append(lbz, 0.0), np.append(ubz, np.inf)
     return z0, lbz, ubz
 
 
@@ -880,13 +889,17 @@ class _Screen:
     band_minus: np.ndarray
 
 
-def _screen(problem: Problem, K, J, x, radius, k0, L, log_r) -> _Screen:
-    """Rows that cannot bind in the box |dx| <= radius (within the bounds) are left out: over the box the
-    linearised relative change of K_i is at most rho_i = sum_j |J_ij| |dx_j|max / K_i, so a row is kept only
+def trust_reach(problem: Problem, x, radius) -> np.ndarray:
+    """|dx_j|max: the most each pad can move in the box |dx| <= radius within its bounds ((kN/mm)/m)."""
+    return np.maximum(np.minimum(radius, problem.hi - x), np.minimum(radius, x - problem.lo))
+
+
+def _screen(problem: Problem, K, J, reach, k0, L, log_r) -> _Screen:
+    """Rows that cannot bind in the box |dx_j| <= reach_j (trust_reach) are left out: over the box the
+    linearised relative change of K_i is at most rho_i = sum_j |J_ij| reach_j / K_i, so a row is kept only
     if it can be violated, or (for the rows sharing a free level a_r or t) if it can be the binding one of
     its family. The step problem's solution is the same with and without them."""
     st = problem.settings
-    reach = np.maximum(np.minimum(radius, problem.hi - x), np.minimum(radius, x - problem.lo))
     absJ = abs(J)
     rho = np.asarray(absJ @ reach).ravel() / K
     drho = k0 * rho  # bound on the change of K/Kp
@@ -929,7 +942,8 @@ def step_rows(problem: Problem, K, J, x, radius, screen: bool = True, model_tole
     k0 = K / Kp
     L = np.log(K)
     log_r = np.log(st.ratio_max)
-    keep = _screen(problem, K, J, x, radius, k0, L, log_r) if screen else _all_rows(problem, m)
+    reach = trust_reach(problem, x, radius)
+    keep = _screen(problem, K, J, reach, k0, L, log_r) if screen else _all_rows(problem, m)
     p = np.flatnonzero(keep.lower)
     rows.add(p, -1.0 / Kp[p], k0[p] - (1 - st.band_limit))  # lower band: K + y >= (1 - band) Kp
     U = Kp * (1 + st.band_limit)
@@ -950,7 +964,6 @@ def step_rows(problem: Problem, K, J, x, radius, screen: bool = True, model_tole
         rows.add(p, 1.0 / Kp[p], 1.0 - k0[p], t_coef=-1.0, s_coef=0.0)
         rows.add(q, -1.0 / Kp[q], k0[q] - 1.0, t_coef=-1.0, s_coef=0.0)
     nz = isl + 1
-    reach = np.maximum(np.minimum(radius, problem.hi - x), np.minimum(radius, x - problem.lo))
     J_model = step_model_jacobian(J, K, reach, model_tolerance)
     E = sp.hstack([rows_divided(J_model, K_SCALE), -sp.identity(m), sp.csr_matrix((m, nr + 2))]).tocsr()
     c = np.zeros(nz)
