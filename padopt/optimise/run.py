@@ -195,6 +195,12 @@ def design_classes(evaluator: Evaluator, settings: Settings, x_continuous, metho
     return warm if warm.problem.penalised(warm.values) < best.problem.penalised(best.values) - 1e-12 else best
 
 
+def full_model_points(problem: Problem, which=slice(None)) -> list[tuple[str, float]]:
+    """(rail name, x in m) of the problem's points `which` (default: all): the full model's mesh nodes."""
+    o = problem.evaluator.model.outputs
+    return [(o.rail_names[o.rail[i]], float(o.x[i])) for i in problem.evaluator.point_output[problem.points[which]]]
+
+
 class StudyFullModel:
     """The full-resolution model of one study, built on first use with every point of the problem as a
     mesh node, so that each re-check of the study (the relaxed design's, its loosened limits', the final
@@ -205,8 +211,7 @@ class StudyFullModel:
 
     def __init__(self, problem: Problem):
         self.layout = problem.layout
-        o = problem.evaluator.model.outputs
-        self.points = [(o.rail_names[o.rail[i]], float(o.x[i])) for i in problem.evaluator.point_output[problem.points]]
+        self.points = full_model_points(problem)
         self._model: FullModel | None = None
         self._building: Future | None = None
 
@@ -220,7 +225,7 @@ class StudyFullModel:
 
     def serves(self, problem: Problem) -> bool:
         """Whether the model's nodes are the points of `problem` (the study's other Problems share them)."""
-        return StudyFullModel(problem).points == self.points and problem.layout is self.layout
+        return full_model_points(problem) == self.points and problem.layout is self.layout
 
     def model(self) -> FullModel:
         if self._model is None:
@@ -246,8 +251,7 @@ def verification(problem: Problem, x, n_band: int = 40, n_pairs: int = 10,
         for q in np.argsort(-problem.inner_to_stock(K))[:n_pairs]:
             pick |= {int(problem.pairs[q, 0]), int(problem.pairs[q, 1])}
     pick = sorted(pick)
-    o = problem.evaluator.model.outputs
-    points = [(o.rail_names[o.rail[i]], float(o.x[i])) for i in problem.evaluator.point_output[problem.points[pick]]]
+    points = full_model_points(problem, pick)
     full = FullModel(problem.layout, points=points) if full_model is None else full_model.model()
     K_full = K.copy()
     K_full[pick] = 1.0 / np.asarray(full.compliance(problem.moduli(x), points))
