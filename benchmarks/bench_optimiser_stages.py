@@ -24,6 +24,8 @@ import argparse
 import json
 import statistics
 import time
+from functools import partial
+from unittest import mock
 
 import cvxpy as cp
 import numpy as np
@@ -112,21 +114,9 @@ def _alternate(repeats: int, variants: dict, run) -> dict:
     return runs
 
 
-class _Setting:
-    """A context that sets module.name to value and restores it."""
-
-    def __init__(self, module, name, value):
-        self.module, self.name, self.value = module, name, value
-
-    def __call__(self):
-        return self
-
-    def __enter__(self):
-        self.saved = getattr(self.module, self.name)
-        setattr(self.module, self.name, self.value)
-
-    def __exit__(self, *exc):
-        setattr(self.module, self.name, self.saved)
+def _setting(module, name, value):
+    """A fresh context (unittest.mock.patch.object) that sets module.name to value and restores it."""
+    return partial(mock.patch.object, module, name, value)
 
 
 def step_model(ev, repeats: int) -> dict:
@@ -142,12 +132,12 @@ def step_model(ev, repeats: int) -> dict:
             return out
         return model
 
-    variants = {"whole": _Setting(methods, "STEP_MODEL_TOLERANCE", 0.0),
-                "truncated": _Setting(methods, "STEP_MODEL_TOLERANCE", methods.STEP_MODEL_TOLERANCE)}
+    variants = {"whole": _setting(methods, "STEP_MODEL_TOLERANCE", 0.0),
+                "truncated": _setting(methods, "STEP_MODEL_TOLERANCE", methods.STEP_MODEL_TOLERANCE)}
 
     def run(label):
         entries[label] = []
-        with _Setting(methods, "step_model_jacobian", counted(label))():
+        with mock.patch.object(methods, "step_model_jacobian", counted(label)):
             return _continuous(ev, "convex", GRADIENT_TOLERANCE)
 
     runs = _alternate(repeats, variants, run)
@@ -165,7 +155,7 @@ def refinement(ev, repeats: int) -> dict:
     (CLARABEL_SETTINGS), the step model truncated in both."""
     off = dict(methods.CLARABEL_SETTINGS)
     on = {**off, "iterative_refinement_enable": True}
-    variants = {"refined": _Setting(methods, "CLARABEL_SETTINGS", on), "unrefined": _Setting(methods, "CLARABEL_SETTINGS", off)}
+    variants = {"refined": _setting(methods, "CLARABEL_SETTINGS", on), "unrefined": _setting(methods, "CLARABEL_SETTINGS", off)}
     runs = _alternate(repeats, variants, lambda label: _continuous(ev, "convex", GRADIENT_TOLERANCE))
     med = {k: statistics.median(r["wall_s"] for r in v) for k, v in runs.items()}
     a, b = runs["refined"][-1], runs["unrefined"][-1]
