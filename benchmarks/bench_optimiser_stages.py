@@ -6,15 +6,16 @@
 2. Clarabel's step tolerance: the convex continuous stage with CLARABEL_SETTINGS against Clarabel's defaults
    (QDLDL only), both on the kept gradient: wall and interior-point iterations per step;
 3. the step model truncated at STEP_MODEL_TOLERANCE (every entry of the kept gradient as the baseline),
-   Clarabel's iterative refinement off (on as the baseline), and IPOPT's elastic class problem (hard rows
-   as the baseline), each on cn18;
+   Clarabel's iterative refinement off (on as the baseline), MUMPS' QAMD ordering for IPOPT (MUMPS'
+   automatic choice as the baseline, the casadi continuous stage) and IPOPT's elastic class problem (hard
+   rows as the baseline), each on cn18;
 4. the full-resolution re-check's compliance at the binding points: the loaded block and one forward sweep
    per point (FullModel.compliance) against the whole stiffness factored and SuperLU's solves of the unit
    loads (the previous path), on one model; and the model's construction with the beams' exact zeros left
    out against the assembly that keeps them (the previous element_entries), results checked to 1e-10.
 
     python benchmarks/bench_optimiser_stages.py [--repeats 3] [--json FILE]
-    python benchmarks/bench_optimiser_stages.py --quick     # CI's smoke: one run of each, the convex method only
+    python benchmarks/bench_optimiser_stages.py --quick     # CI's smoke: one run of each (kept gradient: convex only)
 
 Prints medians and ratios (baseline / new) and the machine.
 """
@@ -163,6 +164,22 @@ def refinement(ev, repeats: int) -> dict:
             "iterations": [a["iterations"], b["iterations"]], "objective_difference": abs(a["objective"] - b["objective"])}
 
 
+def mumps_ordering(ev, repeats: int) -> dict:
+    """The casadi continuous stage with MUMPS' automatic ordering (mumps_pivot_order 7, IPOPT's default)
+    against IPOPT_LINEAR_SOLVER (QAMD): wall, time in the evaluator, the stage / evaluations ratio, iterations."""
+    qamd = dict(methods.IPOPT_LINEAR_SOLVER)
+    auto = {**qamd, "ipopt.mumps_pivot_order": 7}
+    variants = {"automatic": _setting(methods, "IPOPT_LINEAR_SOLVER", auto),
+                "qamd": _setting(methods, "IPOPT_LINEAR_SOLVER", qamd)}
+    runs = _alternate(repeats, variants, lambda label: _continuous(ev, "casadi", GRADIENT_TOLERANCE))
+    med = {k: statistics.median(r["wall_s"] for r in v) for k, v in runs.items()}
+    stage_ratio = {k: statistics.median(r["wall_s"] / r["evaluation_s"] for r in v) for k, v in runs.items()}
+    a, b = runs["automatic"][-1], runs["qamd"][-1]
+    return {"automatic_s": med["automatic"], "qamd_s": med["qamd"], "ratio": med["automatic"] / med["qamd"],
+            "stage_over_evaluations": stage_ratio, "iterations": [a["iterations"], b["iterations"]],
+            "objective_difference": abs(a["objective"] - b["objective"])}
+
+
 def elastic_classes(ev, repeats: int) -> dict:
     """IPOPT on cn18's 6-class problem (the segmentation of the convex continuous optimum; the default ratio
     limit cannot be met): hard rows (elastic=False, before this change) against the elastic formulation."""
@@ -229,7 +246,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", default=None)
-    ap.add_argument("--quick", action="store_true", help="one run of each, the convex method only (CI)")
+    ap.add_argument("--quick", action="store_true", help="one run of each; the kept-gradient comparison for the convex method only (CI)")
     a = ap.parse_args()
     if a.quick:
         a.repeats = 1
@@ -237,7 +254,8 @@ def main():
     continuous_problem(ev, Settings()).evaluate(continuous_start(ev, Settings()), gradient=True, sparse=True)  # compile
     out = {"machine": machine(), "kept_gradient": kept_gradient(ev, a.repeats, ("convex",) if a.quick else ("convex", "casadi")),
            "clarabel": clarabel_tolerance(ev, a.repeats), "step_model": step_model(ev, a.repeats),
-           "refinement": refinement(ev, a.repeats), "elastic_classes": elastic_classes(ev, a.repeats),
+           "refinement": refinement(ev, a.repeats), "mumps_ordering": mumps_ordering(ev, a.repeats),
+           "elastic_classes": elastic_classes(ev, a.repeats),
            "full_recheck": full_recheck(ev, a.repeats)}
     out["machine_end"] = machine()["load"]
     m = out["machine"]
@@ -259,6 +277,11 @@ def main():
     c = out["refinement"]
     print(f"Clarabel's iterative refinement, convex continuous stage: on {c['refined_s']:.2f} s, off {c['unrefined_s']:.2f} s, "
           f"ratio {c['ratio']:.2f}; iterations {c['iterations']}; objective difference {c['objective_difference']:.1e}")
+    c = out["mumps_ordering"]
+    print(f"MUMPS ordering, casadi continuous stage: automatic {c['automatic_s']:.2f} s, QAMD {c['qamd_s']:.2f} s, "
+          f"ratio {c['ratio']:.2f}; stage / its evaluations {c['stage_over_evaluations']['automatic']:.2f} -> "
+          f"{c['stage_over_evaluations']['qamd']:.2f}; iterations {c['iterations']}; objective difference "
+          f"{c['objective_difference']:.1e}")
     c = out["elastic_classes"]
     for label in ("hard", "elastic"):
         r = c[label]

@@ -485,6 +485,15 @@ def solve_global(problem: Problem, x0, max_iterations: int = 30, seed: int = 0, 
 # two IPOPT solves at once in one process are not safe (MUMPS' Fortran state: "array already allocated",
 # casadi issue 3456), so every solve holds this lock; threads may still run IPOPT beside other work
 IPOPT_LOCK = threading.Lock()
+# MUMPS' fill-reducing ordering for IPOPT's KKT systems: QAMD (mumps_pivot_order 6) instead of MUMPS' automatic
+# choice (7). On cn18's continuous stage (2,170 variables, 1,856 equalities, 6,496 inequalities, 60,000
+# Jacobian entries; the limited-memory Hessian's low-rank update adds solves with each factor) QAMD takes the
+# stage from 2.05 to 1.47 s with the same 26 iterations and optimum (benchmarks/bench_optimiser_stages.py,
+# "MUMPS ordering"). Measured on the same stage: AMD (0) as fast as QAMD; METIS (5) and PORD (4) as slow as
+# the automatic choice; AMF (2) 5.2 s.
+IPOPT_LINEAR_SOLVER = {"ipopt.linear_solver": "mumps", "ipopt.mumps_pivot_order": 6}
+
+
 class _StiffnessJacobian(ca.Callback):
     """(x, K) -> dK/dx / K_SCALE in a fixed sparsity."""
 
@@ -782,10 +791,12 @@ def solve_casadi(problem: Problem, x0, max_iterations: int = 150, progress=None,
     f_K = stiffness_callback(problem, nonzero_pattern(e0.dK))
     use_k = problem.n > 50 if stiffness_variables is None else stiffness_variables
     nlp = _casadi_nlp(problem, f_K, use_k, elastic)
+    log = bool(os.environ.get("PADOPT_IPOPT_LOG"))
     opts = {"ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": max_iterations,
-            "ipopt.print_level": 5 if os.environ.get("PADOPT_IPOPT_LOG") else 0, "print_time": False,
+            "ipopt.print_level": 5 if log else 0, "print_time": False,
             "ipopt.tol": 1e-5, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
-            "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes", **({"ipopt.print_timing_statistics": "yes"} if os.environ.get("PADOPT_IPOPT_LOG") else {})}
+            "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes", **IPOPT_LINEAR_SOLVER,
+            **({"ipopt.print_timing_statistics": "yes"} if log else {})}
     solver = ca.nlpsol("pads", "ipopt", {"x": nlp.z, "f": nlp.f, "g": nlp.g}, opts)
     z0, lbz, ubz = _casadi_start(problem, x_start, e0, use_k, elastic)
     with IPOPT_LOCK:  # one IPOPT solve at a time in the process (see IPOPT_LOCK)
