@@ -22,6 +22,7 @@ import scipy.sparse as sp
 from scipy.optimize import differential_evolution, minimize
 
 from padopt.errors import InputError
+from padopt.optimise.blas import CASADI_BLAS, NUMPY_BLAS, one_blas_thread
 from padopt.optimise.problem import (
     FAMILIES,
     FEASIBILITY_TOL,
@@ -395,13 +396,14 @@ def solve_scipy(problem: Problem, x0, max_iterations: int = 100, ftol: float | N
     t0 = time.perf_counter()
     x = np.clip(np.asarray(x0, float), problem.lo, problem.hi)
     ftol = WORKING_FTOL if ftol is None else ftol
-    found = _working_set_slsqp(problem, x, False, max_iterations, ftol, progress)
-    if violation(problem.margins(problem.evaluate(found.x).K), relative=True) > ELASTIC_RETRY_VIOLATION:
-        # SLSQP stalls on constraints it cannot meet: again in elastic mode, the better by the merit kept
-        elastic = _working_set_slsqp(problem, x, True, max_iterations, ftol, progress)
-        if problem.penalised(elastic.x) < problem.penalised(found.x):
-            found = replace(elastic, iterations=elastic.iterations + found.iterations,
-                            message=f"elastic: {elastic.message}", history=found.history + elastic.history)
+    with one_blas_thread(NUMPY_BLAS):  # SLSQP's small dense subproblems (padopt.optimise.blas)
+        found = _working_set_slsqp(problem, x, False, max_iterations, ftol, progress)
+        if violation(problem.margins(problem.evaluate(found.x).K), relative=True) > ELASTIC_RETRY_VIOLATION:
+            # SLSQP stalls on constraints it cannot meet: again in elastic mode, the better by the merit kept
+            elastic = _working_set_slsqp(problem, x, True, max_iterations, ftol, progress)
+            if problem.penalised(elastic.x) < problem.penalised(found.x):
+                found = replace(elastic, iterations=elastic.iterations + found.iterations,
+                                message=f"elastic: {elastic.message}", history=found.history + elastic.history)
     return replace(found, wall_s=time.perf_counter() - t0)
 
 
@@ -799,7 +801,8 @@ def solve_casadi(problem: Problem, x0, max_iterations: int = 150, progress=None,
             **({"ipopt.print_timing_statistics": "yes"} if log else {})}
     solver = ca.nlpsol("pads", "ipopt", {"x": nlp.z, "f": nlp.f, "g": nlp.g}, opts)
     z0, lbz, ubz = _casadi_start(problem, x_start, e0, use_k, elastic)
-    with IPOPT_LOCK:  # one IPOPT solve at a time in the process (see IPOPT_LOCK)
+    # one IPOPT solve at a time in the process (see IPOPT_LOCK); MUMPS' BLAS on one thread (padopt.optimise.blas)
+    with IPOPT_LOCK, one_blas_thread(CASADI_BLAS):
         sol = solver(x0=z0, lbx=lbz, ubx=ubz, lbg=nlp.lbg, ubg=nlp.ubg)
     stats = solver.stats()
     xs = np.clip(np.array(sol["x"]).ravel()[: problem.n] * X_SCALE, problem.lo, problem.hi)
