@@ -389,21 +389,25 @@ def solve_scipy(problem: Problem, x0, max_iterations: int = 100, ftol: float | N
     set is violated (at most WORKING_ROUNDS solves). "ks": one Kreisselmeier-Steinhauser aggregate per
     constraint family with a continuation in rho (the method of before issue 14; conservative by up to
     log(rows)/rho, and it stopped at its iteration limit on cn18)."""
-    if aggregation == "ks":
-        return _solve_scipy_ks(problem, x0, max_iterations, rho, 1e-9 if ftol is None else ftol, progress)
-    if aggregation != "working_set":
+    if aggregation not in ("working_set", "ks"):
         raise InputError(f"unknown aggregation '{aggregation}' (working_set or ks)", entry="aggregation")
+    with one_blas_thread(NUMPY_BLAS):  # SLSQP's small dense subproblems (padopt.optimise.blas)
+        if aggregation == "ks":
+            return _solve_scipy_ks(problem, x0, max_iterations, rho, 1e-9 if ftol is None else ftol, progress)
+        return _solve_scipy_working_set(problem, x0, max_iterations, WORKING_FTOL if ftol is None else ftol, progress)
+
+
+def _solve_scipy_working_set(problem: Problem, x0, max_iterations: int, ftol: float, progress) -> MethodResult:
+    """SLSQP on a growing working set (_working_set_slsqp), again in elastic mode if it ends violating."""
     t0 = time.perf_counter()
     x = np.clip(np.asarray(x0, float), problem.lo, problem.hi)
-    ftol = WORKING_FTOL if ftol is None else ftol
-    with one_blas_thread(NUMPY_BLAS):  # SLSQP's small dense subproblems (padopt.optimise.blas)
-        found = _working_set_slsqp(problem, x, False, max_iterations, ftol, progress)
-        if violation(problem.margins(problem.evaluate(found.x).K), relative=True) > ELASTIC_RETRY_VIOLATION:
-            # SLSQP stalls on constraints it cannot meet: again in elastic mode, the better by the merit kept
-            elastic = _working_set_slsqp(problem, x, True, max_iterations, ftol, progress)
-            if problem.penalised(elastic.x) < problem.penalised(found.x):
-                found = replace(elastic, iterations=elastic.iterations + found.iterations,
-                                message=f"elastic: {elastic.message}", history=found.history + elastic.history)
+    found = _working_set_slsqp(problem, x, False, max_iterations, ftol, progress)
+    if violation(problem.margins(problem.evaluate(found.x).K), relative=True) > ELASTIC_RETRY_VIOLATION:
+        # SLSQP stalls on constraints it cannot meet: again in elastic mode, the better by the merit kept
+        elastic = _working_set_slsqp(problem, x, True, max_iterations, ftol, progress)
+        if problem.penalised(elastic.x) < problem.penalised(found.x):
+            found = replace(elastic, iterations=elastic.iterations + found.iterations,
+                            message=f"elastic: {elastic.message}", history=found.history + elastic.history)
     return replace(found, wall_s=time.perf_counter() - t0)
 
 
@@ -490,9 +494,9 @@ IPOPT_LOCK = threading.Lock()
 # MUMPS' fill-reducing ordering for IPOPT's KKT systems: QAMD (mumps_pivot_order 6) instead of MUMPS' automatic
 # choice (7). On cn18's continuous stage (2,170 variables, 1,856 equalities, 6,496 inequalities, 60,000
 # Jacobian entries; the limited-memory Hessian's low-rank update adds solves with each factor) QAMD takes the
-# stage from 2.05 to 1.47 s with the same 26 iterations and optimum (benchmarks/bench_optimiser_stages.py,
+# stage from 2.12 to 1.55 s with the same 26 iterations and optimum (benchmarks/bench_optimiser_stages.py,
 # "MUMPS ordering"). Measured on the same stage: AMD (0) as fast as QAMD; METIS (5) and PORD (4) as slow as
-# the automatic choice; AMF (2) 5.2 s.
+# the automatic choice; AMF (2) 5.1-5.4 s.
 IPOPT_LINEAR_SOLVER = {"ipopt.linear_solver": "mumps", "ipopt.mumps_pivot_order": 6}
 
 
