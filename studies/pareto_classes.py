@@ -31,7 +31,7 @@ from padopt.optimise.classes import Run, class_problem
 from padopt.optimise.methods import METHODS
 from padopt.optimise.problem import Settings, feasible
 from padopt.optimise.run import continuous_stage, design_classes
-from padopt.optimise.search import search_runs
+from padopt.optimise.search import MeritCache, search_runs
 
 
 def main():
@@ -55,10 +55,11 @@ def main():
     else:
         x_cont = continuous_stage(ev, base, a.method).result.x
         np.save(cont_file, x_cont)
+    cache = MeritCache(ev, base)  # every N has the same posing: a design scored for one N is not scored again
     for n in range(1, a.max + 1):
         if n in done:
             continue
-        row = best_with(ev, replace(base, max_classes=n), x_cont, a.method, done.get(n - 1))
+        row = best_with(ev, replace(base, max_classes=n), x_cont, a.method, done.get(n - 1), cache)
         with log.open("a") as f:
             f.write(json.dumps(row) + "\n")
         done[n] = row
@@ -77,16 +78,17 @@ def main():
         f"{done[n]['feasible']} | {f:.2f} | {done[n].get('start', 'segmentation')} |\n" for n, f in zip(ns, front)))
     plot(out / "pareto.png", done, front, base, f"{lay.name}: best design against the number of pad classes ({a.method})")
 
-def best_with(ev, s: Settings, x_cont, method: str, prev: dict | None) -> dict:
+def best_with(ev, s: Settings, x_cont, method: str, prev: dict | None, cache: MeritCache | None = None) -> dict:
     """The pareto.jsonl row for at most s.max_classes classes: the segmentation's design, or the warm start
-    from the previous row's design with one free class if that is better by the optimiser's merit."""
-    d = design_classes(ev, s, x_cont, method)
+    from the previous row's design with one free class if that is better by the optimiser's merit. cache: the
+    merits scored for other N (the same rows with or without it)."""
+    d = design_classes(ev, s, x_cont, method, merit_cache=cache)
     runs, x, pb = d.runs, d.values, d.problem
     start = "segmentation"
     if prev is not None:  # warm start: the N - 1 design plus one class placed where it helps most
         prev_runs = [Run(k, a_, b, v, ()) for (k, a_, b), v in zip(prev["runs"], prev["values_kN_per_mm_per_m"])]
         warm = search_runs(ev, s, prev_runs, np.array(prev["values_kN_per_mm_per_m"]), x_continuous=x_cont,
-                           free_runs=1)
+                           free_runs=1, merit_cache=cache)
         pb_w = class_problem(ev, s, warm.runs)
         if pb_w.penalised(warm.values) < pb.penalised(x) - 1e-12:
             runs, x, pb, start = warm.runs, warm.values, pb_w, f"warm from N = {prev['max_classes']}"

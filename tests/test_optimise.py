@@ -53,7 +53,7 @@ from padopt.optimise.run import (
     rounded_limits,
     verification,
 )
-from padopt.optimise.search import UNPLACED, Placement, merged_runs, search_runs
+from padopt.optimise.search import UNPLACED, MeritCache, Placement, merged_runs, search_runs
 from padopt.workflows.optimise import optimise_to_folder
 
 STIFF_SLEEPER = 20
@@ -554,6 +554,43 @@ def test_a_free_run_is_placed_only_where_it_helps_and_otherwise_left_out(cn18_ev
     assert len(start.runs) <= len(found.runs) <= len(start.runs) + 1 and len(found.values) == len(found.runs)
     assert class_problem(cn18_evaluator, s, found.runs).penalised(found.values) <= before + 1e-12
     _assert_manufacturable(cn18_evaluator.layout, found.runs, s.min_run)
+
+
+def test_a_warm_search_with_the_first_searchs_merits_takes_the_same_path_and_evaluates_less(cn18_evaluator,
+                                                                                             monkeypatch):
+    # The second start's pattern: a search, then a search with one free class from where it ended. With the
+    # first search's merits shared, the second finds the same runs, values and merit, and evaluates fewer
+    # plate vectors (it starts in the neighbourhood the first search has just scored).
+    s = Settings(band=0.10, max_classes=3, min_run=3)
+    start = _segmented(cn18_evaluator, replace(s, max_classes=2), 0.8)
+    evaluated = []
+    real = Problem.penalised_many
+    monkeypatch.setattr(Problem, "penalised_many", lambda self, xs, workers=1: evaluated.append(len(xs)) or
+                        real(self, xs, workers))
+
+    def both(cache):
+        first = search_runs(cn18_evaluator, replace(s, max_classes=2), start.runs, start.values,
+                            max_evaluations=120, merit_cache=cache)
+        evaluated.clear()
+        warm = search_runs(cn18_evaluator, s, first.runs, first.values, max_evaluations=120, free_runs=1,
+                           merit_cache=cache)
+        return warm, sum(evaluated)
+
+    alone, n_alone = both(None)
+    shared, n_shared = both(MeritCache(cn18_evaluator, s))
+    assert shared.runs == alone.runs and np.array_equal(shared.values, alone.values)
+    assert shared.merit == alone.merit
+    assert n_shared < n_alone
+
+
+def test_a_merit_cache_refuses_another_posing(cn18_evaluator):
+    # the merit depends on the band, the ratio limit and the objective (not on the class count)
+    cache = MeritCache(cn18_evaluator, Settings(band=0.10))
+    assert cache.serves(cn18_evaluator, Settings(band=0.10, max_classes=2))
+    start = _segmented(cn18_evaluator, Settings(band=0.10, max_classes=2), 0.8)
+    with pytest.raises(ValueError, match="another evaluator or posing"):
+        search_runs(cn18_evaluator, Settings(band=0.12), start.runs, start.values, max_evaluations=5,
+                    merit_cache=cache)
 
 
 def test_merged_runs_spans_both_runs_and_frees_the_other():

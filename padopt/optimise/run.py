@@ -34,7 +34,7 @@ from padopt.optimise.classes import (
 from padopt.optimise.methods import METHODS, MethodResult, solve_global
 from padopt.optimise.problem import NEVER_BINDS, SCALE, Problem, Settings, feasible, misses
 import padopt.optimise.search as search_module
-from padopt.optimise.search import SearchResult, search_runs
+from padopt.optimise.search import MeritCache, SearchResult, search_runs
 from padopt.optimise.segment import snap_to_grid
 
 BAND_STEP = 0.005  # relaxed band limits are multiples of this (0.5 %)
@@ -148,32 +148,38 @@ def class_stage(evaluator: Evaluator, settings: Settings, x_continuous, method: 
     return ClassValues(runs, values, {"classes": result.iterations}, problem.n_evaluations)
 
 
-def local_search(evaluator: Evaluator, settings: Settings, start: ClassValues, x_continuous) -> ClassDesign:
+def local_search(evaluator: Evaluator, settings: Settings, start: ClassValues, x_continuous,
+                 merit_cache: MeritCache | None = None) -> ClassDesign:
     """The local search over class ranges and values from `start` (see padopt.optimise.search)."""
     if not start.runs:
         return ClassDesign((), start.values, class_problem(evaluator, settings, ()), start.iterations, 0)
-    found = search_runs(evaluator, settings, start.runs, start.values, x_continuous=x_continuous)
+    found = search_runs(evaluator, settings, start.runs, start.values, x_continuous=x_continuous,
+                        merit_cache=merit_cache)
     return ClassDesign(found.runs, found.values, class_problem(evaluator, settings, found.runs), start.iterations,
                        start.evaluations)
 
 
 def design_classes(evaluator: Evaluator, settings: Settings, x_continuous, method: str = "convex", progress=None,
-                   global_search: bool = False, second_start: bool = False) -> ClassDesign:
+                   global_search: bool = False, second_start: bool = False,
+                   merit_cache: MeritCache | None = None) -> ClassDesign:
     """The discrete step: class_stage then local_search. With second_start (and more than one class): also
     the design for one class fewer with one more class placed by the local search's relocation step (the
-    warm start of studies/pareto_classes.py); the better of the two by the merit (Problem.penalised)."""
+    warm start of studies/pareto_classes.py); the better of the two by the merit (Problem.penalised).
+    merit_cache: merits scored before for this evaluator and posing (search.MeritCache), for the search."""
     def first_start() -> ClassDesign:
         start = class_stage(evaluator, settings, x_continuous, method, progress, global_search)
-        return local_search(evaluator, settings, start, x_continuous)
+        return local_search(evaluator, settings, start, x_continuous, merit_cache)
 
     if not second_start or settings.max_classes < 2:
         return first_start()
 
     def warm_start() -> tuple[ClassDesign, SearchResult]:
+        # both searches of this start share their merits: the second starts where the first ended
+        cache = MeritCache(evaluator, settings)
         fewer = design_classes(evaluator, replace(settings, max_classes=settings.max_classes - 1), x_continuous,
-                               method, None, global_search)
+                               method, None, global_search, merit_cache=cache)
         return fewer, search_runs(evaluator, settings, fewer.runs, fewer.values, x_continuous=x_continuous,
-                                  free_runs=1)
+                                  free_runs=1, merit_cache=cache)
 
     (progress or _quiet)(f"{method}: second start from {settings.max_classes - 1} classes and one placed freely")
     if search_module.SEARCH_WORKERS > 1:

@@ -79,10 +79,34 @@ def _with(placements: tuple[Placement, ...], r: int, placement: Placement) -> tu
     return placements[:r] + (placement,) + placements[r + 1:]
 
 
+class MeritCache:
+    """The merits of the plate vectors already scored, for searches that share one evaluator and one posing
+    (band, ratio limit, objective: what the per-plate merit depends on; the class count and the grid do not
+    enter it). The discrete step's second start searches twice, the second time from the first search's
+    result, whose neighbourhood the first search has just scored: on cn18 a third of the second search's
+    states. A merit is one evaluation of the plate vector, which does not depend on what was evaluated
+    before it (RowCondensation), so a search with a shared cache takes the same path. One thread at a time."""
+
+    def __init__(self, evaluator: Evaluator, settings: Settings):
+        self.evaluator = evaluator
+        self.posing = _posing(settings)
+        self.merits: dict[bytes, float] = {}  # plate vector ((kN/mm)/m, float64 bytes) -> merit
+
+    def serves(self, evaluator: Evaluator, settings: Settings) -> bool:
+        return evaluator is self.evaluator and _posing(settings) == self.posing
+
+
+def _posing(settings: Settings) -> tuple:
+    return settings.band, settings.ratio_max, settings.objective
+
+
 class _Search:
     """The search's fixed data (sequences, the per-plate problem, the grid) and its evaluation count."""
 
-    def __init__(self, evaluator: Evaluator, settings: Settings, x_continuous, max_evaluations: int):
+    def __init__(self, evaluator: Evaluator, settings: Settings, x_continuous, max_evaluations: int,
+                 cache: MeritCache | None = None):
+        if cache is not None and not cache.serves(evaluator, settings):
+            raise ValueError("the merit cache was made for another evaluator or posing (band, ratio, objective)")
         self.settings = settings
         layout = evaluator.layout
         plates = design_plates(layout)
@@ -93,7 +117,7 @@ class _Search:
         self.sleeper_x = layout.sleeper_x
         self.max_evaluations = max_evaluations
         self.evaluations = 0  # states scored (the budget), repeats included
-        self._scored: dict[bytes, float] = {}  # plate vector -> merit
+        self._scored = (cache or MeritCache(evaluator, settings)).merits  # plate vector -> merit
 
     def budget_left(self) -> bool:
         return self.evaluations < self.max_evaluations
@@ -242,12 +266,13 @@ class _Search:
 
 
 def search_runs(evaluator: Evaluator, settings: Settings, runs, values, max_evaluations: int = 3000,
-                x_continuous=None, free_runs: int = 0) -> SearchResult:
+                x_continuous=None, free_runs: int = 0, merit_cache: MeritCache | None = None) -> SearchResult:
     """Local search from class runs with values ((kN/mm)/m): moves, then relocations, then merges (see the
     module docstring), until nothing improves or max_evaluations is spent. free_runs more classes start
     unplaced and are placed by the relocation step where that helps (a warm start from a design with fewer
-    classes); one that helps nowhere stays unused."""
-    s = _Search(evaluator, settings, x_continuous, max_evaluations)
+    classes); one that helps nowhere stays unused. merit_cache: the merits scored by earlier searches of the
+    same evaluator and posing (MeritCache; the result is the same with or without it)."""
+    s = _Search(evaluator, settings, x_continuous, max_evaluations, merit_cache)
     where = {(seq.kind, n): (q, i) for q, seq in enumerate(s.sequences) for i, n in enumerate(seq.sleepers)}
     placements = tuple(Placement(*where[(run.kind, run.first_sleeper)], where[(run.kind, run.last_sleeper)][1])
                        for run in runs) + (UNPLACED,) * free_runs
