@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from padopt.fe.assembly import Coo, element_entries, spring_entries
-from padopt.fe.banded import band_solve, ldl_banded, selected_inverse
+from padopt.fe.banded import band_solve, ldl_banded, ldl_banded_kept, ldl_banded_resume, selected_inverse
 from padopt.fe.condense import SingularChain, condense
 from padopt.fe.mesh import merge, subdivide
 
@@ -59,6 +59,40 @@ def test_ldl_reports_the_first_pivot_that_is_not_positive():
     a = random_band_spd(10, 2)
     a[6, 6] = -1.0
     assert ldl_banded(band_of(a, 2)) == -1 - 6
+
+
+def test_ldl_kept_is_ldl_bit_for_bit_and_keeps_l_times_d():
+    a = random_band_spd(40, 5, seed=4)
+    f, kept = band_of(a, 5), band_of(a, 5)
+    undivided = np.empty_like(kept)
+    assert ldl_banded(f) == ldl_banded_kept(kept, undivided) == 40
+    assert np.array_equal(f, kept)
+    # the entries before their division by the pivot: L[j + i, j] D_j (up to the division's round-off)
+    assert np.allclose(undivided[:, 0], f[:, 0], rtol=0, atol=0)
+    assert np.abs(undivided[:, 1:] - f[:, 1:] * f[:, :1]).max() <= 1e-15 * np.abs(undivided).max()
+
+
+@pytest.mark.parametrize("start", [0, 1, 4, 5, 17, 39, 40])
+def test_ldl_resumed_after_the_unchanged_columns_is_the_whole_factor_bit_for_bit(start):
+    # a matrix changed only in its rows and columns from `start` on: the factor resumed from the old
+    # factor's first columns is the factor of the changed matrix, exactly
+    p = 5
+    a = random_band_spd(40, p, seed=5)
+    old, old_undivided = band_of(a, p), np.empty((40, p + 1))
+    ldl_banded_kept(old, old_undivided)
+    b = a.copy()
+    rng = np.random.default_rng(6)
+    for i in range(start, 40):
+        b[i, i] += rng.uniform(0, 2)
+        for j in range(max(start, i - p), i):
+            b[i, j] = b[j, i] = b[i, j] + rng.uniform(-0.3, 0.3)
+    whole, resumed = band_of(b, p), band_of(b, p)
+    ldl_banded(whole)
+    undivided = np.empty_like(resumed)
+    assert ldl_banded_resume(resumed, old, old_undivided, start, undivided) == 40
+    assert np.array_equal(resumed, whole)
+    if start < 40:  # the changed matrix's own factor differs from the old one
+        assert not np.array_equal(whole, old)
 
 
 @pytest.mark.parametrize("width", [3, 7])
@@ -167,6 +201,36 @@ def test_the_compliance_after_changing_a_few_pads_is_the_full_condensation_bit_f
         k[changed] *= rng.uniform(0.5, 1.6, len(changed))
         assert np.array_equal(model.compliance(k), _compliance_by_full_condensation(model, k))
     assert np.array_equal(model.compliance(cn18_evaluator.k0), _compliance_by_full_condensation(model, cn18_evaluator.k0))
+
+
+def test_a_change_near_the_end_of_the_track_refactors_only_the_rail_band_from_its_first_dof(cn18_evaluator):
+    # the plates of the last sleeper's chain: the rail band's columns before that chain's first DOF are the
+    # last factor's, so the factor resumes there; the compliance is the full condensation's bit for bit
+    model = cn18_evaluator.model
+    k = cn18_evaluator.k0.copy()
+    model.compliance(k)
+    rows = model._row_condensation()
+    chains_of = [rows.plate_chain[rows.plate_chain_ptr[j]:rows.plate_chain_ptr[j + 1]] for j in range(len(k))]
+    first_dof = [rows.chain_first_dof[chains].min() for chains in chains_of]
+    plate = int(np.argmax(first_dof))
+    k = k.copy()
+    k[plate] *= 1.3
+    c = model.compliance(k)
+    n = model.rail_base.shape[0]
+    assert rows.first_changed == first_dof[plate] > 0.9 * n
+    assert np.array_equal(c, _compliance_by_full_condensation(model, k))
+
+
+def test_a_new_rail_base_factors_the_whole_rail_band(cn18_evaluator):
+    # a model on another support (padopt.fe.support) shares the chains but not the rail base: no resume
+    model = cn18_evaluator.model
+    k = cn18_evaluator.k0.copy()
+    model.compliance(k)
+    rows = model._row_condensation()
+    k = k.copy()
+    k[-1] *= 1.2
+    rows.rail_band(model._design(k), model.rail_base.copy())
+    assert rows.first_changed == 0
 
 
 def test_each_thread_remembers_its_own_last_pads(cn18_evaluator):

@@ -19,13 +19,54 @@ from numba import njit
 def ldl_banded(f):
     """In-place banded LDL^T of f (n, p + 1). Returns -1 - j if pivot j is not positive (the matrix is not
     positive definite there), else the number of rows."""
+    return _ldl_rows(f, 0, np.zeros((1, 1)), False)
+
+
+@njit(cache=True, nogil=True)
+def ldl_banded_kept(f, undivided):
+    """ldl_banded of f, bit for bit, that also keeps each column's entries as they were before their division
+    by the pivot in `undivided` (n, p + 1): what ldl_banded_resume needs of an earlier factor."""
+    return _ldl_rows(f, 0, undivided, True)
+
+
+@njit(cache=True, nogil=True)
+def ldl_banded_resume(f, before, before_undivided, start, undivided):
+    """ldl_banded_kept of f (n, p + 1), bit for bit, where `before` (with `before_undivided`) is the factor of
+    a matrix whose columns 0..start-1 equal f's (f[c, :] for c < start; every entry in a row or column below
+    `start` is the same): those columns of the factor are the same, so they are copied, their updates of
+    the rows from `start` on are applied in the order the whole factorisation applies them, and the
+    factorisation goes on from row `start`. A change of the matrix in its last rows costs only those rows."""
     n, w = f.shape
     p = w - 1
-    for j in range(n):
+    for c in range(start):
+        for i in range(w):
+            f[c, i] = before[c, i]
+            undivided[c, i] = before_undivided[c, i]
+    for c in range(max(0, start - p), start):
+        d = f[c, 0]
+        m = min(p, n - 1 - c)
+        for i in range(start - c, m + 1):
+            lci = undivided[c, i] / d
+            if lci != 0.0:
+                for k in range(i, m + 1):
+                    f[c + i, k - i] -= lci * undivided[c, k]
+    return _ldl_rows(f, start, undivided, True)
+
+
+@njit(cache=True, nogil=True)
+def _ldl_rows(f, start, undivided, keep):
+    """The factorisation's columns from `start` on, the earlier ones done and their updates applied (with
+    keep: each column's entries also copied to `undivided` before their division by the pivot)."""
+    n, w = f.shape
+    p = w - 1
+    for j in range(start, n):
         d = f[j, 0]
         if not d > 0.0:
             return -1 - j
         m = min(p, n - 1 - j)
+        if keep:
+            for i in range(w):
+                undivided[j, i] = f[j, i]
         for i in range(1, m + 1):
             lij = f[j, i] / d
             if lij != 0.0:

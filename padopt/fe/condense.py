@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from padopt.fe.banded import band_solve, ldl_banded
+from padopt.fe.banded import band_solve, ldl_banded, ldl_banded_kept, ldl_banded_resume
 
 
 class SingularChain(ValueError):
@@ -214,8 +214,10 @@ class RowCondensation:
     its pad moduli, chain band and each chain's Schur complement. A call rebuilds and refactors only the
     chains whose pads changed (a local search changes a few plates at a time), then adds every chain's
     complement to the rail band in chain order, so the rail band is condense_onto_rows's bit for bit.
-    One instance per thread. pad_map: the CSR map from the plates' moduli to the flat chain band (N/m per
-    m to the band's units), chain_base its fixed part."""
+    `factor` then factors the rail band from the first rail DOF those chains touch (the columns before it
+    are the last call's: ldl_banded_resume), the same factor bit for bit. One instance per thread.
+    pad_map: the CSR map from the plates' moduli to the flat chain band (N/m per m to the band's units),
+    chain_base its fixed part."""
 
     def __init__(self, starts: np.ndarray, ptr: np.ndarray, row: np.ndarray, dof: np.ndarray, width: int,
                  pad_map, chain_base: np.ndarray):
@@ -231,6 +233,17 @@ class RowCondensation:
         self.plate_chain = entry_chain[by_plate.indices]  # the chain of each of a plate's band entries
         self.k_before: np.ndarray | None = None
         self.band: np.ndarray | None = None  # the flat chain band (unfactored) of k_before
+        # the lowest rail DOF of each chain's rows (a chain without rows touches none)
+        none = np.iinfo(np.int64).max
+        self.chain_first_dof = np.array([dof[ptr[c]:ptr[c + 1]].min(initial=none) for c in range(len(ptr) - 1)],
+                                        dtype=np.int64)
+        # the last factored rail band, the pad moduli and rail base it was made from, and the rail DOF from which
+        # the band of the last rail_band call differs from it
+        self.factor_before: np.ndarray | None = None
+        self.undivided_before: np.ndarray | None = None  # its columns before their division by the pivots
+        self.factored_from: tuple | None = None
+        self.made_from: tuple | None = None  # (k_before, rail_base) of the last rail_band call
+        self.first_changed = 0
 
     def _changed_chains(self, k: np.ndarray) -> np.ndarray:
         plates = np.flatnonzero(k != self.k_before)
@@ -246,6 +259,11 @@ class RowCondensation:
             band, which = np.empty(self.pad_map.shape[0]), np.arange(len(self.starts) - 1, dtype=np.int64)
         else:
             band, which = self.band, self._changed_chains(k)
+        # the factor can resume where the band first differs from the factored one: the chains changed since
+        # k_before, if k_before's band (on this rail base) is the one factored last
+        follows = self.factored_from is not None and self.factored_from[0] is self.k_before \
+            and self.factored_from[1] is rail_base
+        self.first_changed = int(self.chain_first_dof[which].min(initial=rail_base.shape[0])) if follows else 0
         _chain_rows_matvec(self.pad_map.indptr, self.pad_map.indices, self.pad_map.data, k, self.chain_base,
                            self.starts, self.width, which, band)
         self.k_before = None  # until this call succeeds
@@ -255,9 +273,25 @@ class RowCondensation:
             j = -1 - info
             raise SingularChain(int(np.searchsorted(self.starts, j, side="right") - 1), j)
         self.k_before, self.band = np.array(k, float), band
+        self.made_from = (self.k_before, rail_base)
         rail = rail_base.copy()
         _add_all_schur(self.schur, self.schur_ptr, self.ptr, self.dof, rail)
         return rail
+
+    def factor(self, rail: np.ndarray) -> int:
+        """LDL^T in place of the rail band of the last rail_band call (ldl_banded's result: the number of
+        rows, or -1 - j for a pivot j that is not positive), resumed from the first column that changed
+        since the last factor."""
+        before, start = self.factor_before, min(self.first_changed, rail.shape[0])
+        undivided = np.empty_like(rail)
+        self.factor_before, self.factored_from = None, None  # until this factor succeeds
+        if before is None or start == 0:
+            info = ldl_banded_kept(rail, undivided)
+        else:
+            info = ldl_banded_resume(rail, before, self.undivided_before, start, undivided)
+        if info >= 0:
+            self.factor_before, self.undivided_before, self.factored_from = rail, undivided, self.made_from
+        return info
 
 
 @njit(cache=True, nogil=True)

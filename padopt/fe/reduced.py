@@ -495,12 +495,15 @@ class ReducedModel:
 
     def _factor_rail(self, rail: np.ndarray) -> np.ndarray:
         """LDL^T of the condensed rail band in place; InputError where it is singular."""
-        info = ldl_banded(rail)
+        self._raise_if_singular(ldl_banded(rail))
+        return rail
+
+    def _raise_if_singular(self, info: int) -> None:
+        """InputError for ldl_banded's result `info` < 0 (a pivot that is not positive)."""
         if info < 0:
             d = -1 - info
             raise InputError(f"the track is not supported near x = {self._dof_x(d):.3f} m: the stiffness "
                              "matrix is singular there", source=self.layout.source)
-        return rail
 
     def factor(self, k) -> Condensation:
         """Condense every sleeper and factor the rail band for pad moduli k (N/m per m): the Condensation
@@ -539,11 +542,13 @@ class ReducedModel:
         local search."""
         if not self.distributed:
             return selected_inverse(self.factor(k).rail, self.rail_p)[self.out_band, 0]
+        rows = self._row_condensation()
         try:
-            rail = self._row_condensation().rail_band(self._design(k), self.rail_base)
+            rail = rows.rail_band(self._design(k), self.rail_base)
         except SingularChain as e:
             raise self._singular_chain(e) from None
-        return selected_inverse(self._factor_rail(rail), self.rail_p)[self.out_band, 0]
+        self._raise_if_singular(rows.factor(rail))
+        return selected_inverse(rail, self.rail_p)[self.out_band, 0]
 
     def window_dofs(self) -> int:
         """Band half-width (DOFs) that covers GRADIENT_WINDOW metres of track everywhere (computed once)."""
