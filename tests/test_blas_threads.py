@@ -57,3 +57,40 @@ def test_slsqp_runs_its_blas_on_one_thread_and_restores_the_number(one_stiff_pad
     seen, after = _solve_and_count(one_stiff_pad, solve_scipy, NUMPY_BLAS)
     assert seen and all(set(t.values()) == {1} for t in seen)
     assert set(after.values()) == {2}
+
+
+
+def test_overlapping_limits_on_two_threads_keep_one_thread_until_the_last_ends():
+    # the second start's SLSQP runs beside the first start's: the block that ends first must not give the
+    # threads back while the other is still inside its solve, and the last gives back the number before
+    import threading
+
+    from padopt.optimise.blas import one_blas_thread
+
+    with ThreadpoolController().limit(limits=2, user_api=NUMPY_BLAS):
+        two = {path for path, n in _threads(NUMPY_BLAS).items() if n == 2}
+        if not two:
+            pytest.skip("no BLAS library here runs two threads")
+        first_open, second_open, first_ended, seen = threading.Event(), threading.Event(), threading.Event(), {}
+
+        def first():
+            with one_blas_thread(NUMPY_BLAS):
+                first_open.set()
+                second_open.wait()
+            first_ended.set()
+
+        def second():
+            first_open.wait()
+            with one_blas_thread(NUMPY_BLAS):
+                second_open.set()
+                first_ended.wait()
+                seen["inside the second, after the first ended"] = _threads(NUMPY_BLAS, two)
+
+        threads = [threading.Thread(target=first), threading.Thread(target=second)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(timeout=30)
+        after = _threads(NUMPY_BLAS, two)
+    assert set(seen["inside the second, after the first ended"].values()) == {1}
+    assert set(after.values()) == {2}
