@@ -3,8 +3,14 @@
 1. one evaluation after a change of a few plates (what the local search asks): the compliance through the
    incremental condensation (ReducedModel.compliance, RowCondensation) against the full condensation
    (ReducedModel.factor + selected inversion), interleaved, every result checked bit for bit;
-2. the discrete step (design_classes, convex, second start, from the convex continuous optimum) with the
-   relocation candidates on 1 thread against SEARCH_WORKERS threads, alternating, the designs checked equal.
+2. the plate vectors a real search scores (the first start's search from the convex continuous optimum,
+   recorded, then replayed): the rail band rebuilt and factored from the first column a change touches
+   (RowCondensation.factored_rail, ldl_banded_resume) against the whole band, alternating, bit for bit;
+3. the discrete step (design_classes, convex, second start, from the convex continuous optimum) with the
+   relocation candidates on 1 thread against SEARCH_WORKERS threads, alternating, the designs checked equal;
+4. the same discrete step with the second start's two searches sharing their merits (search.MeritCache) and
+   the resumed factor, against neither (the path before them), each alone as well, alternating: wall,
+   plate vectors evaluated, the designs checked equal.
 
     python benchmarks/bench_search.py [--calls 200] [--repeats 2] [--json FILE]
 
@@ -17,16 +23,21 @@ import json
 import statistics
 import time
 
+from contextlib import ExitStack
+from unittest import mock
+
 import numpy as np
 
+import padopt.optimise.run as run
 import padopt.optimise.search as search
 from padopt.fe.banded import selected_inverse
+from padopt.fe.condense import RowCondensation
 from padopt.fe.evaluator import Evaluator
 from padopt.files import write_text_atomic
 from padopt.layout.load import load_layout
 from padopt.optimise.classes import continuous_problem, continuous_start
 from padopt.optimise.methods import solve_convex
-from padopt.optimise.problem import Settings
+from padopt.optimise.problem import SCALE, Problem, Settings
 from padopt.optimise.run import design_classes
 from machine_info import machine
 
@@ -60,10 +71,95 @@ def evaluation_times(ev: Evaluator, calls: int) -> dict:
             "ratio": m_full / m_inc}
 
 
-def discrete_times(ev: Evaluator, repeats: int) -> dict:
+_FACTORED_RAIL = RowCondensation.factored_rail
+
+
+def _whole_factor(self, k, rail_base):
+    """RowCondensation.factored_rail without the resume: the whole rail band built and factored (the path
+    before it)."""
+    self.factor = None
+    return _FACTORED_RAIL(self, k, rail_base)
+
+
+def _scored(ev: Evaluator, x_continuous) -> list[np.ndarray]:
+    """The plate vectors ((kN/mm)/m) the first start's search scores, in order."""
+    xs: list[np.ndarray] = []
+    real = Problem.penalised_many
+
+    def record(self, batch, workers=1):
+        xs.extend(np.array(x, float) for x in batch)
+        return real(self, batch, workers)
+
     s = Settings()
-    p = continuous_problem(ev, s)
-    x = solve_convex(p, continuous_start(ev, s)).x
+    with mock.patch.object(Problem, "penalised_many", record):
+        run.local_search(ev, s, run.class_stage(ev, s, x_continuous, "convex"), x_continuous)
+    return xs
+
+
+def resumed_factor_times(ev: Evaluator, x_continuous, repeats: int) -> dict:
+    xs = _scored(ev, x_continuous)
+    points = Problem(ev, Settings()).points
+    walls: dict[str, list[float]] = {"whole": [], "resumed": []}
+    results = {}
+    for _ in range(repeats):
+        for label in walls:
+            with ExitStack() as stack:
+                if label == "whole":
+                    stack.enter_context(mock.patch.object(RowCondensation, "factored_rail", _whole_factor))
+                ev.evaluate(np.full_like(xs[0], 60.0) * SCALE, points)  # the same state before each replay
+                times, out = [], []
+                for x in xs:
+                    t = time.perf_counter()
+                    out.append(ev.evaluate(x * SCALE, points))
+                    times.append(time.perf_counter() - t)
+            walls[label].append(statistics.median(times))
+            results[label] = out
+    assert all(np.array_equal(a, b) for a, b in zip(results["whole"], results["resumed"]))
+    whole, resumed = statistics.median(walls["whole"]), statistics.median(walls["resumed"])
+    return {"evaluations": len(xs), "whole_ms": whole * 1e3, "resumed_ms": resumed * 1e3, "ratio": whole / resumed}
+
+
+def _variant(cache: bool, resume: bool) -> ExitStack:
+    stack = ExitStack()
+    if not cache:  # every search with merits of its own
+        stack.enter_context(mock.patch.object(run, "MeritCache", lambda evaluator, settings: None))
+    if not resume:
+        stack.enter_context(mock.patch.object(RowCondensation, "factored_rail", _whole_factor))
+    return stack
+
+
+def cache_and_resume_times(ev: Evaluator, x_continuous, repeats: int) -> dict:
+    s = Settings()
+    variants = {"neither": (False, False), "cache": (True, False), "resume": (False, True), "both": (True, True)}
+    walls: dict[str, list[float]] = {v: [] for v in variants}
+    evaluations, designs = {}, {}
+    real = Problem.penalised_many
+    for _ in range(repeats):
+        for label, (cache, resume) in variants.items():
+            count = [0]
+
+            def counted(self, xs, workers=1):
+                count[0] += len(xs)
+                return real(self, xs, workers)
+
+            with _variant(cache, resume), mock.patch.object(Problem, "penalised_many", counted):
+                t = time.perf_counter()
+                d = design_classes(ev, s, x_continuous, "convex", second_start=True)
+                walls[label].append(time.perf_counter() - t)
+            evaluations[label] = count[0]
+            designs[label] = (tuple((r.kind, r.first_sleeper, r.last_sleeper) for r in d.runs), tuple(d.values))
+    assert len(set(designs.values())) == 1, designs
+    med = {v: statistics.median(w) for v, w in walls.items()}
+    return {"repeats": repeats, "wall_s": med, "evaluations": evaluations,
+            "ratio_both": med["neither"] / med["both"], "ratio_cache": med["neither"] / med["cache"],
+            "ratio_resume": med["neither"] / med["resume"]}
+
+
+def discrete_times(ev: Evaluator, repeats: int, x=None) -> dict:
+    s = Settings()
+    if x is None:
+        p = continuous_problem(ev, s)
+        x = solve_convex(p, continuous_start(ev, s)).x
     threads = search.SEARCH_WORKERS
     walls = {1: [], threads: []}
     designs = {}
@@ -89,16 +185,26 @@ def main():
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     ev = Evaluator(load_layout("cn18"))
+    s = Settings()
+    x = solve_convex(continuous_problem(ev, s), continuous_start(ev, s)).x
     out = {"machine": machine(), "evaluation": evaluation_times(ev, a.calls),
-           "discrete": discrete_times(ev, a.repeats)}
+           "resumed_factor": resumed_factor_times(ev, x, max(a.repeats, 3)),
+           "discrete": discrete_times(ev, a.repeats, x), "cache_and_resume": cache_and_resume_times(ev, x, a.repeats)}
     out["machine_end"] = machine()["load"]
-    e, d = out["evaluation"], out["discrete"]
+    e, d, r, c = out["evaluation"], out["discrete"], out["resumed_factor"], out["cache_and_resume"]
     print(f"machine: nproc {out['machine']['nproc']}, {out['machine']['cpu']}, load {out['machine']['load']}")
     print(f"evaluation after a few plates change ({e['calls']} calls, medians): incremental "
           f"{e['incremental_ms']:.2f} ms, full condensation {e['full_condensation_ms']:.2f} ms, ratio {e['ratio']:.2f}")
     print(f"discrete step (convex, second start; {d['repeats']} alternating runs, medians): 1 thread "
           f"{d['one_thread_s']:.1f} s, {d['threads']} threads {d['threads_s']:.1f} s, ratio {d['ratio']:.2f}; "
           f"same design, max deviation {d['max_deviation_pct']:.2f} %")
+    print(f"the search's own plate vectors ({r['evaluations']} evaluations replayed, medians): whole factor "
+          f"{r['whole_ms']:.2f} ms, resumed {r['resumed_ms']:.2f} ms, ratio {r['ratio']:.2f}; bit for bit")
+    w, n = c["wall_s"], c["evaluations"]
+    print(f"discrete step (convex, second start; {c['repeats']} alternating runs, medians): neither "
+          f"{w['neither']:.2f} s ({n['neither']} evaluations), merit cache {w['cache']:.2f} s ({n['cache']}), "
+          f"resumed factor {w['resume']:.2f} s ({n['resume']}), both {w['both']:.2f} s ({n['both']}); ratios "
+          f"{c['ratio_cache']:.2f}, {c['ratio_resume']:.2f}, {c['ratio_both']:.2f}; the same design")
     if a.json:
         write_text_atomic(a.json, json.dumps(out, indent=2) + "\n")
 

@@ -88,9 +88,13 @@ def test_ldl_resumed_after_the_unchanged_columns_is_the_whole_factor_bit_for_bit
             b[i, j] = b[j, i] = b[i, j] + rng.uniform(-0.3, 0.3)
     whole, resumed = band_of(b, p), band_of(b, p)
     ldl_banded(whole)
-    undivided = np.empty_like(resumed)
-    assert ldl_banded_resume(resumed, old, old_undivided, start, undivided) == 40
+    resumed[:start] = old[:start]  # the old factor below `start`, the changed matrix from there on
+    undivided = old_undivided.copy()
+    assert ldl_banded_resume(resumed, undivided, start) == 40
     assert np.array_equal(resumed, whole)
+    kept = np.empty_like(undivided)
+    ldl_banded_kept(band_of(b, p), kept)
+    assert np.array_equal(undivided, kept)  # ready for the next resume
     if start < 40:  # the changed matrix's own factor differs from the old one
         assert not np.array_equal(whole, old)
 
@@ -229,7 +233,9 @@ def test_a_new_rail_base_factors_the_whole_rail_band(cn18_evaluator):
     rows = model._row_condensation()
     k = k.copy()
     k[-1] *= 1.2
-    rows.rail_band(model._design(k), model.rail_base.copy())
+    rows.factored_rail(model._design(k), model.rail_base.copy())
+    assert rows.first_changed == 0
+    model.compliance(k)  # back on the model's own rail base: the whole band again, then resumes
     assert rows.first_changed == 0
 
 

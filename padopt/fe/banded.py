@@ -30,18 +30,16 @@ def ldl_banded_kept(f, undivided):
 
 
 @njit(cache=True, nogil=True)
-def ldl_banded_resume(f, before, before_undivided, start, undivided):
-    """ldl_banded_kept of f (n, p + 1), bit for bit, where `before` (with `before_undivided`) is the factor of
-    a matrix whose columns 0..start-1 equal f's (f[c, :] for c < start; every entry in a row or column below
-    `start` is the same): those columns of the factor are the same, so they are copied, their updates of
-    the rows from `start` on are applied in the order the whole factorisation applies them, and the
-    factorisation goes on from row `start`. A change of the matrix in its last rows costs only those rows."""
+def ldl_banded_resume(f, undivided, start):
+    """ldl_banded_kept of a matrix A (n, p + 1), in place and bit for bit, from an earlier factor of a matrix
+    whose columns 0..start-1 equal A's (every entry in a row or column below `start` the same): f holds
+    that factor in its rows below `start` and A from `start` on, `undivided` the factor's columns before
+    their division (ldl_banded_kept) below `start`. Those columns of the factor are A's as well; their
+    updates of the rows from `start` on are applied in the order the whole factorisation applies them, and
+    the factorisation goes on from row `start`. A change of the matrix in its last rows costs only those
+    rows."""
     n, w = f.shape
     p = w - 1
-    for c in range(start):
-        for i in range(w):
-            f[c, i] = before[c, i]
-            undivided[c, i] = before_undivided[c, i]
     for c in range(max(0, start - p), start):
         d = f[c, 0]
         m = min(p, n - 1 - c)

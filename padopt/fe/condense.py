@@ -113,13 +113,13 @@ def _chain_rows_schur(block, row, c0, m, lo, Y, S):
 
 
 @njit(cache=True, nogil=True)
-def _add_schur(S, m, dof, c0, rail):
-    """rail[db, da - db] += (S[a, b] + S[b, a]) / 2 for the rows' band DOFs da >= db."""
+def _add_schur(S, m, dof, c0, rail, start=0):
+    """rail[db, da - db] += (S[a, b] + S[b, a]) / 2 for the rows' band DOFs da >= db >= start."""
     for a in range(m):
         da = dof[c0 + a]
         for b in range(m):
             db = dof[c0 + b]
-            if da >= db:
+            if da >= db >= start:
                 rail[db, da - db] += 0.5 * (S[a, b] + S[b, a])
 
 
@@ -181,8 +181,9 @@ def _update_rows_schur(chains, starts, ptr, row, which, schur, schur_ptr, width)
 
 
 @njit(cache=True, nogil=True)
-def _add_all_schur(schur, schur_ptr, ptr, dof, rail):
-    """Every chain's Schur complement added to the rail band, chain by chain (the order of _condense_rows)."""
+def _add_all_schur(schur, schur_ptr, ptr, dof, rail, start):
+    """Every chain's Schur complement added to the rail band's columns from `start` on, chain by chain (the
+    order of _condense_rows)."""
     m_max = 1
     for k in range(ptr.shape[0] - 1):
         m_max = max(m_max, ptr[k + 1] - ptr[k])
@@ -194,7 +195,7 @@ def _add_all_schur(schur, schur_ptr, ptr, dof, rail):
         for a in range(m):
             for b in range(m):
                 S[a, b] = schur[s0 + a * m + b]
-        _add_schur(S, m, dof, c0, rail)
+        _add_schur(S, m, dof, c0, rail, start)
 
 
 @njit(cache=True, nogil=True)
@@ -210,14 +211,14 @@ def _chain_rows_matvec(indptr, indices, data, k, base, starts, width, which, out
 
 
 class RowCondensation:
-    """The condensed rail band of `condense_onto_rows` for the compliance only, remembering the last call:
-    its pad moduli, chain band and each chain's Schur complement. A call rebuilds and refactors only the
-    chains whose pads changed (a local search changes a few plates at a time), then adds every chain's
-    complement to the rail band in chain order, so the rail band is condense_onto_rows's bit for bit.
-    `factor` then factors the rail band from the first rail DOF those chains touch (the columns before it
-    are the last call's: ldl_banded_resume), the same factor bit for bit. One instance per thread.
-    pad_map: the CSR map from the plates' moduli to the flat chain band (N/m per m to the band's units),
-    chain_base its fixed part."""
+    """The condensed rail band of `condense_onto_rows`, factored, for the compliance only, remembering the
+    last call: its pad moduli, chain band, each chain's Schur complement and the factor. A call rebuilds and
+    refactors only the chains whose pads changed (a local search changes a few plates at a time); the rail
+    band's columns before the first rail DOF those chains touch are the last factor's, so the band is
+    rebuilt (every chain's complement added in chain order) and factored from that column on, in the last
+    factor's memory (ldl_banded_resume): the factor of condense_onto_rows's rail band bit for bit. One
+    instance per thread. pad_map: the CSR map from the plates' moduli to the flat chain band (N/m per m to
+    the band's units), chain_base its fixed part."""
 
     def __init__(self, starts: np.ndarray, ptr: np.ndarray, row: np.ndarray, dof: np.ndarray, width: int,
                  pad_map, chain_base: np.ndarray):
@@ -237,12 +238,11 @@ class RowCondensation:
         none = np.iinfo(np.int64).max
         self.chain_first_dof = np.array([dof[ptr[c]:ptr[c + 1]].min(initial=none) for c in range(len(ptr) - 1)],
                                         dtype=np.int64)
-        # the last factored rail band, the pad moduli and rail base it was made from, and the rail DOF from which
-        # the band of the last rail_band call differs from it
-        self.factor_before: np.ndarray | None = None
-        self.undivided_before: np.ndarray | None = None  # its columns before their division by the pivots
-        self.factored_from: tuple | None = None
-        self.made_from: tuple | None = None  # (k_before, rail_base) of the last rail_band call
+        # the factor of k_before's rail band on the rail base `factored_on` (None: none), its columns before
+        # their division by the pivots, and the first column the last call factored (0: all of them)
+        self.factor: np.ndarray | None = None
+        self.undivided: np.ndarray | None = None
+        self.factored_on: np.ndarray | None = None
         self.first_changed = 0
 
     def _changed_chains(self, k: np.ndarray) -> np.ndarray:
@@ -252,46 +252,41 @@ class RowCondensation:
         p = self.plate_chain_ptr
         return np.unique(np.concatenate([self.plate_chain[p[j]:p[j + 1]] for j in plates])).astype(np.int64)
 
-    def rail_band(self, k: np.ndarray, rail_base: np.ndarray) -> np.ndarray:
-        """The condensed rail band (not factored) for pad moduli k (checked by the caller). Raises
-        SingularChain."""
-        if self.k_before is None:  # the first call builds every chain's rows
+    def factored_rail(self, k: np.ndarray, rail_base: np.ndarray) -> tuple[np.ndarray, int]:
+        """The condensed rail band for pad moduli k (checked by the caller) and ldl_banded's result on it:
+        (the factor, the number of rows), or (-, -1 - j) for a pivot j that is not positive. The factor
+        stays this object's until the next call. Raises SingularChain."""
+        first = self.k_before is None
+        if first:  # the first call builds every chain's rows
             band, which = np.empty(self.pad_map.shape[0]), np.arange(len(self.starts) - 1, dtype=np.int64)
         else:
             band, which = self.band, self._changed_chains(k)
-        # the factor can resume where the band first differs from the factored one: the chains changed since
-        # k_before, if k_before's band (on this rail base) is the one factored last
-        follows = self.factored_from is not None and self.factored_from[0] is self.k_before \
-            and self.factored_from[1] is rail_base
-        self.first_changed = int(self.chain_first_dof[which].min(initial=rail_base.shape[0])) if follows else 0
+        # the factor resumes where the band first differs from the factored one (on the same rail base)
+        resume = not first and self.factor is not None and self.factored_on is rail_base
+        start = int(self.chain_first_dof[which].min(initial=rail_base.shape[0])) if resume else 0
         _chain_rows_matvec(self.pad_map.indptr, self.pad_map.indices, self.pad_map.data, k, self.chain_base,
                            self.starts, self.width, which, band)
-        self.k_before = None  # until this call succeeds
-        info = _update_rows_schur(band.reshape(-1, self.width), self.starts, self.ptr, self.row, which, self.schur, self.schur_ptr,
-                                  self.longest_chain)
+        self.k_before, self.factor, self.factored_on = None, None, None  # until this call succeeds
+        info = _update_rows_schur(band.reshape(-1, self.width), self.starts, self.ptr, self.row, which, self.schur,
+                                  self.schur_ptr, self.longest_chain)
         if info < 0:
             j = -1 - info
             raise SingularChain(int(np.searchsorted(self.starts, j, side="right") - 1), j)
         self.k_before, self.band = np.array(k, float), band
-        self.made_from = (self.k_before, rail_base)
-        rail = rail_base.copy()
-        _add_all_schur(self.schur, self.schur_ptr, self.ptr, self.dof, rail)
-        return rail
-
-    def factor(self, rail: np.ndarray) -> int:
-        """LDL^T in place of the rail band of the last rail_band call (ldl_banded's result: the number of
-        rows, or -1 - j for a pivot j that is not positive), resumed from the first column that changed
-        since the last factor."""
-        before, start = self.factor_before, min(self.first_changed, rail.shape[0])
-        undivided = np.empty_like(rail)
-        self.factor_before, self.factored_from = None, None  # until this factor succeeds
-        if before is None or start == 0:
-            info = ldl_banded_kept(rail, undivided)
+        if start > 0:  # the columns below `start` hold the last factor: the rest rebuilt and factored on
+            rail, undivided = self._last_factor
+            rail[start:] = rail_base[start:]
+            _add_all_schur(self.schur, self.schur_ptr, self.ptr, self.dof, rail, start)
+            info = ldl_banded_resume(rail, undivided, start)
         else:
-            info = ldl_banded_resume(rail, before, self.undivided_before, start, undivided)
+            rail, undivided = rail_base.copy(), np.empty_like(rail_base)
+            _add_all_schur(self.schur, self.schur_ptr, self.ptr, self.dof, rail, 0)
+            info = ldl_banded_kept(rail, undivided)
+        self.first_changed = start
+        self._last_factor = (rail, undivided)
         if info >= 0:
-            self.factor_before, self.undivided_before, self.factored_from = rail, undivided, self.made_from
-        return info
+            self.factor, self.undivided, self.factored_on = rail, undivided, rail_base
+        return rail, info
 
 
 @njit(cache=True, nogil=True)

@@ -542,12 +542,11 @@ class ReducedModel:
         local search."""
         if not self.distributed:
             return selected_inverse(self.factor(k).rail, self.rail_p)[self.out_band, 0]
-        rows = self._row_condensation()
         try:
-            rail = rows.rail_band(self._design(k), self.rail_base)
+            rail, info = self._row_condensation().factored_rail(self._design(k), self.rail_base)
         except SingularChain as e:
             raise self._singular_chain(e) from None
-        self._raise_if_singular(rows.factor(rail))
+        self._raise_if_singular(info)
         return selected_inverse(rail, self.rail_p)[self.out_band, 0]
 
     def window_dofs(self) -> int:
