@@ -525,6 +525,35 @@ def test_penalised_many_gives_each_penalised_value_in_order_whatever_the_threads
     assert problem.penalised_many(xs, workers=3) == one_by_one
 
 
+def test_each_calling_thread_keeps_its_own_evaluation_threads(stiff_problem, monkeypatch):
+    # the threads of penalised_many remember the evaluator's last state (RowCondensation): they are kept
+    # from call to call, and a search on another thread gets threads of its own
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    problem = stiff_problem[0]
+    xs = [_x_and_direction(problem.n, seed=s)[0] for s in range(6)]
+    seen = []
+    evaluate = problem.evaluator.evaluate
+
+    def noted(*args, **kwargs):
+        seen.append(threading.current_thread())
+        return evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(problem.evaluator, "evaluate", noted)
+
+    def threads_of_one_call():
+        seen.clear()
+        problem.penalised_many(xs, workers=2)
+        return set(seen)
+
+    first, again = threads_of_one_call(), threads_of_one_call()
+    with ThreadPoolExecutor(1) as other:
+        elsewhere = other.submit(threads_of_one_call).result()
+    assert len(first) == 2 and again == first
+    assert not elsewhere & first
+
+
 def test_a_relocation_finds_the_same_candidate_with_one_or_several_threads(cn18_evaluator, monkeypatch):
     import padopt.optimise.search as search
     s = Settings(band=0.10, max_classes=4, min_run=3)

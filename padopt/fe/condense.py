@@ -235,9 +235,10 @@ class RowCondensation:
         self.k_before: np.ndarray | None = None
         self.band: np.ndarray | None = None  # the flat chain band (unfactored) of k_before
         # the lowest rail DOF of each chain's rows (a chain without rows touches none)
-        none = np.iinfo(np.int64).max
-        self.chain_first_dof = np.array([dof[ptr[c]:ptr[c + 1]].min(initial=none) for c in range(len(ptr) - 1)],
-                                        dtype=np.int64)
+        rows_of = m > 0
+        self.chain_first_dof = np.full(len(m), np.iinfo(np.int64).max, dtype=np.int64)
+        if rows_of.any():
+            self.chain_first_dof[rows_of] = np.minimum.reduceat(np.asarray(dof, np.int64), ptr[:-1][rows_of])
         # the factor of k_before's rail band on the rail base `factored_on` (None: none), its columns before
         # their division by the pivots, and the first column the last call factored (0: all of them)
         self.factor: np.ndarray | None = None

@@ -17,6 +17,7 @@ Everything is computed from one Evaluator (exact adjoint gradients, the evaluato
 """
 from __future__ import annotations
 
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -63,6 +64,24 @@ SPARSE_FROM = 50
 # factor a quarter of the entries. The values and the exact K are never truncated; only the derivative the
 # methods linearise with (docs/optimisation.md, "The kept gradient").
 GRADIENT_TOLERANCE = 1e-5
+
+
+_POOLS = threading.local()  # per calling thread: its evaluation threads (penalised_many)
+
+
+def evaluation_pool(workers: int) -> ThreadPoolExecutor:
+    """The calling thread's own pool of `workers` threads for penalised_many, kept from call to call: each
+    of its threads keeps the evaluator's memory of its last call (RowCondensation), so a search's batches
+    are evaluated from the states of its earlier batches, not condensed and factored whole on new threads
+    (a pool per call did that: on cn18 the first evaluation on a thread costs 6.4 ms instead of 2.5). A
+    calling thread's pool is its own, so two searches side by side do not mix their states. The pool's
+    threads end when the calling thread has ended and its pool is collected."""
+    pool = getattr(_POOLS, "pool", None)
+    if pool is None or _POOLS.workers != workers:
+        if pool is not None:
+            pool.shutdown(wait=False)
+        _POOLS.pool, _POOLS.workers = ThreadPoolExecutor(workers, thread_name_prefix="padopt-evaluation"), workers
+    return _POOLS.pool
 
 
 @dataclass(frozen=True)
@@ -351,8 +370,7 @@ class Problem:
         xs = [np.asarray(x, float) for x in xs]
         t0 = time.perf_counter()
         if workers > 1 and len(xs) > 1:
-            with ThreadPoolExecutor(min(workers, len(xs))) as pool:
-                Ks = list(pool.map(lambda x: self.evaluator.evaluate(x * SCALE, self.points), xs))
+            Ks = list(evaluation_pool(workers).map(lambda x: self.evaluator.evaluate(x * SCALE, self.points), xs))
         else:
             Ks = [self.evaluator.evaluate(x * SCALE, self.points) for x in xs]
         self.n_evaluations += len(xs)
