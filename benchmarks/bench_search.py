@@ -13,6 +13,7 @@
    plate vectors evaluated, the designs checked equal.
 
     python benchmarks/bench_search.py [--calls 200] [--repeats 2] [--json FILE]
+    python benchmarks/bench_search.py --quick     # CI smoke: one run of each; the discrete step with both changes and without
 
 Prints medians and ratios (baseline / new) and the machine.
 """
@@ -81,24 +82,27 @@ def _whole_factor(self, k, rail_base):
     return _FACTORED_RAIL(self, k, rail_base)
 
 
-def _scored(ev: Evaluator, x_continuous) -> list[np.ndarray]:
-    """The plate vectors ((kN/mm)/m) the first start's search scores, in order."""
+def _scored(ev: Evaluator, x_continuous) -> tuple[Evaluator, np.ndarray, list[np.ndarray]]:
+    """(the search's evaluator, its points, the plate vectors ((kN/mm)/m) it scores, in order) of the first
+    start's search."""
     xs: list[np.ndarray] = []
+    where = []
     real = Problem.penalised_many
 
     def record(self, batch, workers=1):
+        where[:] = [self.evaluator, self.points]
         xs.extend(np.array(x, float) for x in batch)
         return real(self, batch, workers)
 
     s = Settings()
+    start = run.class_stage(ev, s, x_continuous, "convex")
     with mock.patch.object(Problem, "penalised_many", record):
-        run.local_search(ev, s, run.class_stage(ev, s, x_continuous, "convex"), x_continuous)
-    return xs
+        run.local_search(ev, s, start, x_continuous)
+    return where[0], where[1], xs
 
 
 def resumed_factor_times(ev: Evaluator, x_continuous, repeats: int) -> dict:
-    xs = _scored(ev, x_continuous)
-    points = Problem(ev, Settings()).points
+    ev, points, xs = _scored(ev, x_continuous)
     walls: dict[str, list[float]] = {"whole": [], "resumed": []}
     results = {}
     for _ in range(repeats):
@@ -128,9 +132,11 @@ def _variant(cache: bool, resume: bool) -> ExitStack:
     return stack
 
 
-def cache_and_resume_times(ev: Evaluator, x_continuous, repeats: int) -> dict:
+def cache_and_resume_times(ev: Evaluator, x_continuous, repeats: int, quick: bool = False) -> dict:
     s = Settings()
     variants = {"neither": (False, False), "cache": (True, False), "resume": (False, True), "both": (True, True)}
+    if quick:
+        variants = {"neither": variants["neither"], "both": variants["both"]}
     walls: dict[str, list[float]] = {v: [] for v in variants}
     evaluations, designs = {}, {}
     real = Problem.penalised_many
@@ -151,8 +157,7 @@ def cache_and_resume_times(ev: Evaluator, x_continuous, repeats: int) -> dict:
     assert len(set(designs.values())) == 1, designs
     med = {v: statistics.median(w) for v, w in walls.items()}
     return {"repeats": repeats, "wall_s": med, "evaluations": evaluations,
-            "ratio_both": med["neither"] / med["both"], "ratio_cache": med["neither"] / med["cache"],
-            "ratio_resume": med["neither"] / med["resume"]}
+            **{f"ratio_{v}": med["neither"] / med[v] for v in variants if v != "neither"}}
 
 
 def discrete_times(ev: Evaluator, repeats: int, x=None) -> dict:
@@ -183,28 +188,35 @@ def main():
     ap.add_argument("--calls", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--quick", action="store_true",
+                    help="CI's smoke: 20 calls, one replay, the discrete step once with and without both changes")
     a = ap.parse_args()
     ev = Evaluator(load_layout("cn18"))
     s = Settings()
     x = solve_convex(continuous_problem(ev, s), continuous_start(ev, s)).x
-    out = {"machine": machine(), "evaluation": evaluation_times(ev, a.calls),
-           "resumed_factor": resumed_factor_times(ev, x, max(a.repeats, 3)),
-           "discrete": discrete_times(ev, a.repeats, x), "cache_and_resume": cache_and_resume_times(ev, x, a.repeats)}
+    calls, repeats = (20, 1) if a.quick else (a.calls, a.repeats)
+    out = {"machine": machine(), "evaluation": evaluation_times(ev, calls),
+           "resumed_factor": resumed_factor_times(ev, x, 1 if a.quick else max(repeats, 3))}
+    if not a.quick:
+        out["discrete"] = discrete_times(ev, repeats, x)
+    out["cache_and_resume"] = cache_and_resume_times(ev, x, repeats, a.quick)
     out["machine_end"] = machine()["load"]
-    e, d, r, c = out["evaluation"], out["discrete"], out["resumed_factor"], out["cache_and_resume"]
+    e, r, c = out["evaluation"], out["resumed_factor"], out["cache_and_resume"]
     print(f"machine: nproc {out['machine']['nproc']}, {out['machine']['cpu']}, load {out['machine']['load']}")
     print(f"evaluation after a few plates change ({e['calls']} calls, medians): incremental "
           f"{e['incremental_ms']:.2f} ms, full condensation {e['full_condensation_ms']:.2f} ms, ratio {e['ratio']:.2f}")
-    print(f"discrete step (convex, second start; {d['repeats']} alternating runs, medians): 1 thread "
-          f"{d['one_thread_s']:.1f} s, {d['threads']} threads {d['threads_s']:.1f} s, ratio {d['ratio']:.2f}; "
-          f"same design, max deviation {d['max_deviation_pct']:.2f} %")
+    if "discrete" in out:
+        d = out["discrete"]
+        print(f"discrete step (convex, second start; {d['repeats']} alternating runs, medians): 1 thread "
+              f"{d['one_thread_s']:.1f} s, {d['threads']} threads {d['threads_s']:.1f} s, ratio {d['ratio']:.2f}; "
+              f"same design, max deviation {d['max_deviation_pct']:.2f} %")
     print(f"the search's own plate vectors ({r['evaluations']} evaluations replayed, medians): whole factor "
           f"{r['whole_ms']:.2f} ms, resumed {r['resumed_ms']:.2f} ms, ratio {r['ratio']:.2f}; bit for bit")
     w, n = c["wall_s"], c["evaluations"]
-    print(f"discrete step (convex, second start; {c['repeats']} alternating runs, medians): neither "
-          f"{w['neither']:.2f} s ({n['neither']} evaluations), merit cache {w['cache']:.2f} s ({n['cache']}), "
-          f"resumed factor {w['resume']:.2f} s ({n['resume']}), both {w['both']:.2f} s ({n['both']}); ratios "
-          f"{c['ratio_cache']:.2f}, {c['ratio_resume']:.2f}, {c['ratio_both']:.2f}; the same design")
+    names = {"cache": "merit cache", "resume": "resumed factor", "both": "both"}
+    timed = ", ".join(f"{names[v]} {w[v]:.2f} s ({n[v]}, ratio {c['ratio_' + v]:.2f})" for v in w if v != "neither")
+    print(f"discrete step (convex, second start; {c['repeats']} alternating run(s), medians): neither "
+          f"{w['neither']:.2f} s ({n['neither']} evaluations), {timed}; the same design")
     if a.json:
         write_text_atomic(a.json, json.dumps(out, indent=2) + "\n")
 
