@@ -32,7 +32,6 @@ from padopt.optimise.methods import (
     row_jacobian,
     row_values,
     smooth_aggregates,
-    solve_convex,
     solve_scipy,
     step_rows,
     stiffness_callback,
@@ -46,7 +45,6 @@ from padopt.optimise.problem import (
     Settings,
     feasible,
     misses,
-    violation,
 )
 from padopt.optimise.run import (
     ClassValues,
@@ -194,42 +192,6 @@ def test_screened_step_rows_leave_out_only_rows_that_cannot_bind(cn18_evaluator,
     z_full = np.concatenate([z_s.value[:n], e.dK @ z_s.value[:n] / K_SCALE, tail])
     assert np.max(full.G @ z_full - full.h) <= 1e-6  # no left-out row is violated
     assert prob_s.value == pytest.approx(prob_f.value, rel=1e-5, abs=1e-7)
-
-
-def test_slsqp_solves_a_large_working_set_loosely_then_polishes_with_bound_rows_near_the_bounds(cn18_evaluator,
-                                                                                                monkeypatch):
-    """cn18's continuous stage: the second working set (thousands of rows) is solved to WORKING_BIG_FTOL and
-    is not the last round; the rounds after it carry bound rows only for the pads near a bound; the result
-    lies in the bounds, meets every row, and its max deviation is the convex method's (an independent
-    algorithm) to the convex method's own stopping tolerance (1e-3 of its merit)."""
-    import padopt.optimise.methods as methods
-    from padopt.optimise.classes import continuous_problem, continuous_start
-
-    rounds = []
-    real = methods.minimize
-
-    def noted(fun, z0, **kw):
-        rows = len(kw["constraints"][0]["fun"](z0))
-        pad_bounds = sum(lo is not None for lo, _ in kw["bounds"][:problem.n])
-        rounds.append((rows * len(z0) ** 2 > methods.WORKING_BIG_WORK, kw["options"]["ftol"], pad_bounds))
-        return real(fun, z0, **kw)
-
-    problem = continuous_problem(cn18_evaluator, Settings())
-    x0 = continuous_start(cn18_evaluator, Settings())
-    monkeypatch.setattr(methods, "minimize", noted)
-    x = solve_scipy(problem, x0).x
-    monkeypatch.undo()
-    large = [i for i, (big, _, _) in enumerate(rounds) if big]
-    assert large and large[-1] < len(rounds) - 1
-    assert all(rounds[i][1] == methods.WORKING_BIG_FTOL > methods.WORKING_FTOL for i in large)
-    assert rounds[-1][1] == methods.WORKING_FTOL
-    assert all(b < 0.1 * problem.n for _, _, b in rounds[large[0] + 1:])
-    assert np.all((problem.lo <= x) & (x <= problem.hi))
-    K = problem.evaluate(x).K
-    assert violation(problem.margins(K), relative=True) == 0.0
-    convex = solve_convex(continuous_problem(cn18_evaluator, Settings()), x0)
-    K_convex = problem.evaluate(convex.x).K
-    assert problem.objective_value(K) == pytest.approx(problem.objective_value(K_convex), abs=1e-3 * 0.045)
 
 
 # ---- the constraint set ----------------------------------------------------------------------------

@@ -283,24 +283,8 @@ def row_jacobian(rows: EpigraphRows, which: np.ndarray, ddev, dlog, n_rails: int
 
 
 WORKING_MARGIN = 1e-3  # rows within this of binding (a deviation, or the log of a ratio: 0.1 %) form the working set
-WORKING_ROUNDS = 10  # SLSQP solves on a growing working set, at most
+WORKING_ROUNDS = 8  # SLSQP solves on a growing working set, at most
 WORKING_FTOL = 1e-6  # SLSQP's objective tolerance (absolute, on the scaled objective) on a working set
-# SLSQP's dense subproblem costs in proportion to its rows times its variables squared, every finite bound
-# being a row (cn18's continuous stage, 315 variables: 150-210 ms an iteration over the 2,369 rows of the
-# second working set and the 618 pad bounds; 65 ms over 370 rows and the bounds; 25 ms over 370 rows alone).
-# So:
-# - a working set whose rows times variables squared exceed WORKING_BIG_WORK is solved to WORKING_BIG_FTOL
-#   only, and is never the last round: it is there to bring the point to where the binding rows are (on
-#   cn18 3 iterations from the first round's point to within 2e-5 of the optimum's max deviation, instead
-#   of 21 to converge there; the class problems, with a few variables, never reach it);
-# - the rounds after such a round polish near the optimum, and there a pad keeps its bound rows only if it
-#   lies within BOUND_MARGIN of its range from a bound, or ended an earlier round outside its bounds (such a
-#   round is not the last: the point is clipped and the pad bounded from then on). On cn18 6-7 of 309 pads.
-# The continuous stage on cn18: 5.5-5.9 -> 3.9-4.1 s, 2.1 times its evaluations (102 iterations instead of
-# 67, the max deviation within 1e-6 of before; ftol 3e-4 to 1e-2 for the large round gave the same path).
-WORKING_BIG_WORK = 1e8  # rows x variables^2: about 1,000 rows over cn18's 315 variables
-WORKING_BIG_FTOL = 1e-3
-BOUND_MARGIN = 0.1
 # SLSQP stops on an absolute change of its objective; the regularisation (O2) is about 1/100 of the max
 # deviation, so without a scale SLSQP stopped with the pads that bind nothing up to 33 (kN/mm)/m from the
 # regularised optimum (and their segmentation missed the ratio by 5 %). Scaled by 100: within 6 (kN/mm)/m of
@@ -443,47 +427,25 @@ def _working_set_slsqp(problem: Problem, x, elastic: bool, max_iterations: int, 
     z = np.concatenate([x / X_SCALE, a, [t], extra])
     history: list[float] = []
     iterations, message = 0, ""
-    polishing = False  # after a round on a large working set (WORKING_BIG_WORK)
-    left_box = np.zeros(problem.n, bool)  # pads that ended a round outside their bounds
     for round_ in range(WORKING_ROUNDS):
         working = np.flatnonzero(held)
         fns = _WorkingSetFunctions(problem, rows, working, elastic)
-        large = len(working) * len(z) ** 2 > WORKING_BIG_WORK
-        bounded = left_box | _near_bound(z[:problem.n], lo[:problem.n], hi[:problem.n]) if polishing else None
-        res = minimize(fns.objective, z, jac=True, method="SLSQP", bounds=_slsqp_bounds(lo, hi, bounded),
+        res = minimize(fns.objective, z, jac=True, method="SLSQP", bounds=list(zip(lo, hi)),
                        constraints=[{"type": "ineq", "fun": fns.constraints, "jac": fns.jacobian}],
                        callback=_StallStop(problem, history, progress, f"scipy SLSQP, {len(working)} rows",
                                            lambda zz: zz[:problem.n] * X_SCALE),
-                       options={"maxiter": max_iterations, "ftol": WORKING_BIG_FTOL if large else ftol})
-        # a pad without bound rows that ended outside its bounds (SLSQP keeps the bounded ones to round-off)
-        n = problem.n
-        outside = np.zeros(n, bool) if bounded is None else ~bounded & ((res.x[:n] < lo[:n]) | (res.x[:n] > hi[:n]))
+                       options={"maxiter": max_iterations, "ftol": ftol})
         z = np.clip(res.x, lo, hi)
         iterations += int(res.nit)
         message = f"{res.message} ({round_ + 1} working set(s), {len(working)} of {len(rows)} rows)"
         x, a, t, slack = fns.split(z)
         K = problem.evaluate(x).K
         g = row_values(rows, problem.deviation(K), np.log(K), a, t) - (rows.family < len(FAMILIES)) * slack
-        if not large and not outside.any() and not (g[~held] > FEASIBILITY_TOL).any():
+        if not (g[~held] > FEASIBILITY_TOL).any():
             break
-        polishing, left_box = polishing or large, left_box | outside
         held = _working(g, rows, held & (g >= -FEASIBILITY_TOL))  # the previous set's active rows stay
     return MethodResult(np.clip(x, problem.lo, problem.hi), iterations, message, time.perf_counter() - t0,
                         tuple(history))
-
-
-def _near_bound(x, lo, hi) -> np.ndarray:
-    """Pads within BOUND_MARGIN of their range from a bound (SLSQP's scaled units)."""
-    reach = BOUND_MARGIN * (hi - lo)
-    return (x - lo < reach) | (hi - x < reach)
-
-
-def _slsqp_bounds(lo, hi, pads_bounded) -> list[tuple]:
-    """SLSQP's bounds over z = [x, a, t, (s)]: every variable's, or (pads_bounded given) the pads' only where
-    pads_bounded is True (None: no bound, no row in SLSQP's subproblem); the levels' and t's always."""
-    n = len(lo) if pads_bounded is None else len(pads_bounded)
-    return [(lo[i], hi[i]) if pads_bounded is None or i >= n or pads_bounded[i] else (None, None)
-            for i in range(len(lo))]
 
 
 def _solve_scipy_ks(problem: Problem, x0, max_iterations: int, rho, ftol: float, progress) -> MethodResult:
