@@ -265,6 +265,7 @@ class RowCondensation:
         # the factor resumes where the band first differs from the factored one (on the same rail base)
         resume = not first and self.factor is not None and self.factored_on is rail_base
         start = int(self.chain_first_dof[which].min(initial=rail_base.shape[0])) if resume else 0
+        previous = (self.factor, self.undivided)
         _chain_rows_matvec(self.pad_map.indptr, self.pad_map.indices, self.pad_map.data, k, self.chain_base,
                            self.starts, self.width, which, band)
         self.k_before, self.factor, self.factored_on = None, None, None  # until this call succeeds
@@ -275,7 +276,7 @@ class RowCondensation:
             raise SingularChain(int(np.searchsorted(self.starts, j, side="right") - 1), j)
         self.k_before, self.band = np.array(k, float), band
         if start > 0:  # the columns below `start` hold the last factor: the rest rebuilt and factored on
-            rail, undivided = self._last_factor
+            rail, undivided = previous
             rail[start:] = rail_base[start:]
             _add_all_schur(self.schur, self.schur_ptr, self.ptr, self.dof, rail, start)
             info = ldl_banded_resume(rail, undivided, start)
@@ -284,8 +285,7 @@ class RowCondensation:
             _add_all_schur(self.schur, self.schur_ptr, self.ptr, self.dof, rail, 0)
             info = ldl_banded_kept(rail, undivided)
         self.first_changed = start
-        self._last_factor = (rail, undivided)
-        if info >= 0:
+        if info >= 0:  # (a factor that failed is not resumed from: the next call factors the whole band)
             self.factor, self.undivided, self.factored_on = rail, undivided, rail_base
         return rail, info
 
