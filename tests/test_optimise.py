@@ -550,8 +550,8 @@ def test_each_calling_thread_keeps_its_own_evaluation_threads(stiff_problem, mon
     first, again = threads_of_one_call(), threads_of_one_call()
     with ThreadPoolExecutor(1) as other:
         elsewhere = other.submit(threads_of_one_call).result()
-    assert len(first) == 2 and again == first
-    assert not elsewhere & first
+    assert again <= first  # no new threads (under load one thread may take every state of a call)
+    assert not elsewhere & (first | again)
 
 
 def test_a_relocation_finds_the_same_candidate_with_one_or_several_threads(cn18_evaluator, monkeypatch):
