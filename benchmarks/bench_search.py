@@ -160,11 +160,8 @@ def cache_and_resume_times(ev: Evaluator, x_continuous, repeats: int, quick: boo
             **{f"ratio_{v}": med["neither"] / med[v] for v in variants if v != "neither"}}
 
 
-def discrete_times(ev: Evaluator, repeats: int, x=None) -> dict:
+def discrete_times(ev: Evaluator, repeats: int, x) -> dict:
     s = Settings()
-    if x is None:
-        p = continuous_problem(ev, s)
-        x = solve_convex(p, continuous_start(ev, s)).x
     threads = search.SEARCH_WORKERS
     walls = {1: [], threads: []}
     designs = {}

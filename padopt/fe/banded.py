@@ -19,7 +19,7 @@ from numba import njit
 def ldl_banded(f):
     """In-place banded LDL^T of f (n, p + 1). Returns -1 - j if pivot j is not positive (the matrix is not
     positive definite there), else the number of rows."""
-    return _ldl_rows(f, 0, np.zeros((1, 1)), False)
+    return _ldl_rows(f, 0, f, False)  # keep False: the third argument is not touched (no allocation per call)
 
 
 @njit(cache=True, nogil=True)
@@ -54,7 +54,8 @@ def ldl_banded_resume(f, undivided, start):
 @njit(cache=True, nogil=True)
 def _ldl_rows(f, start, undivided, keep):
     """The factorisation's columns from `start` on, the earlier ones done and their updates applied (with
-    keep: each column's entries also copied to `undivided` before their division by the pivot)."""
+    keep: each column's entries also copied to `undivided` before their division by the pivot; without it
+    `undivided` is neither read nor written)."""
     n, w = f.shape
     p = w - 1
     for j in range(start, n):

@@ -257,13 +257,13 @@ class RowCondensation:
         """The condensed rail band for pad moduli k (checked by the caller) and ldl_banded's result on it:
         (the factor, the number of rows), or (-, -1 - j) for a pivot j that is not positive. The factor
         stays this object's until the next call. Raises SingularChain."""
-        first = self.k_before is None
-        if first:  # the first call builds every chain's rows
+        if self.k_before is None:  # the first call builds every chain's rows
             band, which = np.empty(self.pad_map.shape[0]), np.arange(len(self.starts) - 1, dtype=np.int64)
         else:
             band, which = self.band, self._changed_chains(k)
-        # the factor resumes where the band first differs from the factored one (on the same rail base)
-        resume = not first and self.factor is not None and self.factored_on is rail_base
+        # the factor resumes where the band first differs from the factored one (a factor exists only after a
+        # call that succeeded, on the same rail base)
+        resume = self.factor is not None and self.factored_on is rail_base
         start = int(self.chain_first_dof[which].min(initial=rail_base.shape[0])) if resume else 0
         previous = (self.factor, self.undivided)
         _chain_rows_matvec(self.pad_map.indptr, self.pad_map.indices, self.pad_map.data, k, self.chain_base,
