@@ -28,7 +28,6 @@ import time
 from functools import partial
 from unittest import mock
 
-import cvxpy as cp
 import numpy as np
 
 import padopt.fe.full as full_module
@@ -78,13 +77,13 @@ def kept_gradient(ev, repeats: int, methods_run=("convex", "casadi")) -> dict:
 def clarabel_tolerance(ev, repeats: int) -> dict:
     settings = dict(methods.CLARABEL_SETTINGS)
     iterations: dict = {}
-    original = cp.Problem.solve
+    original = methods.STEP_SOLVERS["clarabel"]
 
     def counted(label):
-        def solve(self, *a, **k):
-            value = original(self, *a, **k)
-            iterations.setdefault(label, []).append(self.solver_stats.num_iters)
-            return value
+        def solve(step, x, reg):
+            solved = original(step, x, reg)
+            iterations.setdefault(label, []).append(solved.iterations)
+            return solved
         return solve
 
     walls: dict = {"default": [], "step": []}
@@ -94,12 +93,12 @@ def clarabel_tolerance(ev, repeats: int) -> dict:
             for label, chosen in (("default", {"direct_solve_method": "qdldl"}), ("step", settings)):
                 methods.CLARABEL_SETTINGS = chosen
                 iterations[label] = []
-                cp.Problem.solve = counted(label)
+                methods.STEP_SOLVERS["clarabel"] = counted(label)
                 r = _continuous(ev, "convex", GRADIENT_TOLERANCE)
                 walls[label].append(r["wall_s"])
                 objective[label] = r["objective"]
     finally:
-        methods.CLARABEL_SETTINGS, cp.Problem.solve = settings, original
+        methods.CLARABEL_SETTINGS, methods.STEP_SOLVERS["clarabel"] = settings, original
     d, s = statistics.median(walls["default"]), statistics.median(walls["step"])
     return {"default_s": d, "step_s": s, "ratio": d / s, "ipm_iterations": iterations,
             "objective_difference": abs(objective["step"] - objective["default"])}

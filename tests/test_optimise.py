@@ -176,7 +176,7 @@ def test_screened_step_rows_leave_out_only_rows_that_cannot_bind(cn18_evaluator,
     """The screened step problem is smaller, and every row it leaves out holds at its solution: the step is a
     solution of the whole problem (same optimal value)."""
     from padopt.optimise.classes import continuous_problem, continuous_start
-    from padopt.optimise.methods import _solve_step
+    from padopt.optimise.methods import solve_step_clarabel
 
     settings = Settings(band=0.10, objective=objective)
     problem = continuous_problem(cn18_evaluator, settings)
@@ -185,13 +185,13 @@ def test_screened_step_rows_leave_out_only_rows_that_cannot_bind(cn18_evaluator,
     full = step_rows(problem, e.K, e.dK, x, radius, screen=False)
     screened = step_rows(problem, e.K, e.dK, x, radius, screen=True)
     assert screened.G.shape[0] < 0.8 * full.G.shape[0]
-    prob_s, z_s = _solve_step(screened, x, problem.regularisation)
-    prob_f, _ = _solve_step(full, x, problem.regularisation)
+    solved_s = solve_step_clarabel(screened, x, problem.regularisation)
+    solved_f = solve_step_clarabel(full, x, problem.regularisation)
     n, m = problem.n, len(e.K)
-    tail = z_s.value[screened.G.shape[1] - full.G.shape[1] + n + m:]  # a (per rail), t, slack
-    z_full = np.concatenate([z_s.value[:n], e.dK @ z_s.value[:n] / K_SCALE, tail])
+    tail = solved_s.z[screened.G.shape[1] - full.G.shape[1] + n + m:]  # a (per rail), t, slack
+    z_full = np.concatenate([solved_s.z[:n], e.dK @ solved_s.z[:n] / K_SCALE, tail])
     assert np.max(full.G @ z_full - full.h) <= 1e-6  # no left-out row is violated
-    assert prob_s.value == pytest.approx(prob_f.value, rel=1e-5, abs=1e-7)
+    assert solved_s.value == pytest.approx(solved_f.value, rel=1e-5, abs=1e-7)
 
 
 # ---- the constraint set ----------------------------------------------------------------------------

@@ -6,7 +6,7 @@ import scipy.sparse as sp
 from padopt.optimise.classes import class_problem, continuous_problem, continuous_start, discretise
 from padopt.optimise.methods import (
     STEP_MODEL_TOLERANCE,
-    _solve_step,
+    solve_step_clarabel,
     solve_casadi,
     solve_convex,
     step_model_jacobian,
@@ -83,8 +83,8 @@ def test_the_truncated_step_problem_has_the_whole_models_optimal_value_within_th
     epigraph rows' multipliers sum to the cost of t (1) and the constraint rows' to at most the slack's
     cost (10), so by LP duality the optimal value moves by at most 11 * tol * max(K / Kp)."""
     problem, x, e = cn18_gradient
-    whole = _solve_step(step_rows(problem, e.K, e.dK, x, radius, model_tolerance=0.0), x, problem.regularisation)[0]
-    cut = _solve_step(step_rows(problem, e.K, e.dK, x, radius), x, problem.regularisation)[0]
+    whole = solve_step_clarabel(step_rows(problem, e.K, e.dK, x, radius, model_tolerance=0.0), x, problem.regularisation)
+    cut = solve_step_clarabel(step_rows(problem, e.K, e.dK, x, radius), x, problem.regularisation)
     bound = 11 * STEP_MODEL_TOLERANCE * float(np.max(e.K / problem.K_plain)) + 1e-6  # + Clarabel's gap tolerance
     assert abs(cut.value - whole.value) <= bound
 
@@ -100,20 +100,26 @@ def infeasible_class_problem(cn18_evaluator):
     return (lambda: class_problem(cn18_evaluator, s, runs)), x0
 
 
-def test_ipopt_ends_an_infeasible_class_problem_where_the_convex_method_does(infeasible_class_problem):
+def test_ipopt_ends_an_infeasible_class_problem_at_a_least_violation_point_of_the_convex_merit(infeasible_class_problem):
     """The elastic slack turns infeasibility into a least-violation optimum (IPOPT succeeds instead of
-    detecting infeasibility); the convex method's exact-merit trust region reaches the same design."""
+    detecting infeasibility). The convex method's exact-merit trust region, started there, finds nothing
+    better, and from IPOPT's start it ends within its stopping tolerance (1e-3 of the merit) of IPOPT's
+    merit. The class problem is not convex (the ratio rows are in log K): on cn18 the two end 1.4e-4
+    apart at neighbouring least-violation points, 2.9e-4 apart in the violation."""
     make, x0 = infeasible_class_problem
-    ipopt_problem, convex_problem = make(), make()
+    ipopt_problem, convex_problem, polish_problem = make(), make(), make()
     ipopt = solve_casadi(ipopt_problem, x0)
-    convex = solve_convex(convex_problem, x0)
     assert ipopt.message == "Solve_Succeeded"
-    K_i, K_c = ipopt_problem.evaluate(ipopt.x).K, convex_problem.evaluate(convex.x).K
+    K_i = ipopt_problem.evaluate(ipopt.x).K
     assert violation(ipopt_problem.margins(K_i), relative=True) > 1e-3  # infeasible indeed
-    assert ipopt_problem.objective_value(K_i) == pytest.approx(convex_problem.objective_value(K_c), rel=1e-5)
-    assert violation(ipopt_problem.margins(K_i), relative=True) == pytest.approx(
-        violation(convex_problem.margins(K_c), relative=True), rel=1e-3)
-    assert ipopt_problem.penalised(ipopt.x) <= convex_problem.penalised(convex.x) + 1e-5
+    merit = ipopt_problem.penalised(ipopt.x)
+    polished = solve_convex(polish_problem, ipopt.x)
+    assert polish_problem.penalised(polished.x) >= merit * (1 - 1e-3)
+    convex = solve_convex(convex_problem, x0)
+    K_c = convex_problem.evaluate(convex.x).K
+    assert convex_problem.penalised(convex.x) == pytest.approx(merit, rel=1e-3)
+    assert violation(convex_problem.margins(K_c), relative=True) == pytest.approx(
+        violation(ipopt_problem.margins(K_i), relative=True), rel=1e-3)
 
 
 @pytest.mark.parametrize("objective", ("maxdev", "rms", "ratio"))

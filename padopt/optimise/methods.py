@@ -16,9 +16,11 @@ import warnings
 from dataclasses import dataclass, replace
 
 import casadi as ca
+import clarabel
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 from scipy.optimize import differential_evolution, minimize
 
 from padopt.errors import InputError
@@ -836,6 +838,15 @@ STEP_MODEL_TOLERANCE = 1e-5
 # optimum moves by 2e-7 in the objective (the stage: 1.69 -> 1.30 s, benchmarks/bench_optimiser_stages.py).
 CLARABEL_SETTINGS = {"direct_solve_method": "qdldl", "equilibrate_enable": False, "tol_gap_abs": 1e-6,
                      "tol_gap_rel": 1e-6, "tol_feas": 1e-6, "iterative_refinement_enable": False}
+# The rms objective's step has a second-order cone over every point's y: without iterative refinement Clarabel
+# ended 5 of its 6 steps on cn18 "almost solved" and, on a restricted problem of row generation, without progress;
+# with it, each solved (refinement alone did it; equilibration took 50-66 iterations).
+CLARABEL_SETTINGS_SOC = {**CLARABEL_SETTINGS, "iterative_refinement_enable": True}
+
+
+def clarabel_settings(step: "StepRows") -> dict:
+    """Clarabel's settings for a step problem: CLARABEL_SETTINGS, or CLARABEL_SETTINGS_SOC with an rms term."""
+    return CLARABEL_SETTINGS if step.lsq is None else CLARABEL_SETTINGS_SOC
 
 
 @dataclass(frozen=True)
@@ -851,7 +862,9 @@ class LeastSquares:
 @dataclass(frozen=True)
 class StepRows:
     """The linearised step over z = [dx (n), y (m) = J dx / K_SCALE, a (one per rail), t, slack]:
-    inequalities G z <= h, equality E z = 0, bounds lb <= z <= ub, cost c.z (+ lsq for rms)."""
+    inequalities G z <= h, equality E z = 0, bounds lb <= z <= ub, cost c.z (+ lsq for rms). key: one
+    integer per row of G naming the constraint it models (its family block and point or pair), the same at
+    every step of one Problem, so that a later step can start from the rows that bound an earlier one."""
 
     G: sp.csr_matrix
     h: np.ndarray
@@ -860,18 +873,25 @@ class StepRows:
     lb: np.ndarray
     ub: np.ndarray
     lsq: LeastSquares | None
+    key: np.ndarray
 
 
 class _RowBuilder:
-    """Collects rows ycoef*y[pts] (+ ycoef2*y[pts2]) + a_coef*a[a_idx] + t_coef*t + s_coef*slack <= rhs."""
+    """Collects rows ycoef*y[pts] (+ ycoef2*y[pts2]) + a_coef*a[a_idx] + t_coef*t + s_coef*slack <= rhs.
+    Each call to add is one block of rows; a row's key is block * key_stride + its element (the point, or
+    the pair for rows over two points)."""
 
-    def __init__(self, iy: int, ia: int, it: int, isl: int):
+    def __init__(self, iy: int, ia: int, it: int, isl: int, key_stride: int):
         self.iy, self.ia, self.it, self.isl = iy, ia, it, isl
-        self.rows, self.cols, self.vals, self.h = [], [], [], []
+        self.rows, self.cols, self.vals, self.h, self.keys = [], [], [], [], []
         self.count = 0
+        self.blocks, self.key_stride = 0, key_stride
 
-    def add(self, pts, ycoef, rhs, a_idx=None, a_coef=0.0, t_coef=0.0, s_coef=-1.0, pts2=None, ycoef2=None):
+    def add(self, pts, ycoef, rhs, a_idx=None, a_coef=0.0, t_coef=0.0, s_coef=-1.0, pts2=None, ycoef2=None,
+            element=None):
         k = len(pts)
+        self.keys.append(self.blocks * self.key_stride + np.asarray(pts if element is None else element, np.int64))
+        self.blocks += 1
         r = self.count + np.arange(k)
         parts = [(r, self.iy + pts, np.asarray(ycoef) * K_SCALE)]  # y is in units of K_SCALE (N/m)
         if pts2 is not None:
@@ -955,7 +975,7 @@ def step_rows(problem: Problem, K, J, x, radius, screen: bool = True, model_tole
     rails = list(problem.rails.values())
     nr = len(rails)
     iy, ia, it, isl = n, n + m, n + m + nr, n + m + nr + 1
-    rows = _RowBuilder(iy, ia, it, isl)
+    rows = _RowBuilder(iy, ia, it, isl, key_stride=max(m, len(problem.pairs)) + 1)
     Kp = problem.K_plain
     k0 = K / Kp
     L = np.log(K)
@@ -976,7 +996,7 @@ def step_rows(problem: Problem, K, J, x, radius, screen: bool = True, model_tole
             rows.add(hi_i, 1.0 / K[hi_i], -L[hi_i], np.full(len(hi_i), r), -1.0, t_coef=-1.0, s_coef=0.0)
     if len(problem.pairs):
         i, j = problem.pairs[keep.pairs, 0], problem.pairs[keep.pairs, 1]
-        rows.add(i, 1.0 / K[i], log_r - (L[i] - L[j]), pts2=j, ycoef2=-1.0 / K[j])
+        rows.add(i, 1.0 / K[i], log_r - (L[i] - L[j]), pts2=j, ycoef2=-1.0 / K[j], element=np.flatnonzero(keep.pairs))
     if family == "band":
         p, q = np.flatnonzero(keep.band_plus), np.flatnonzero(keep.band_minus)
         rows.add(p, 1.0 / Kp[p], 1.0 - k0[p], t_coef=-1.0, s_coef=0.0)
@@ -991,7 +1011,7 @@ def step_rows(problem: Problem, K, J, x, radius, screen: bool = True, model_tole
     lb = np.concatenate([np.maximum(-radius, problem.lo - x), np.full(m + nr + 1, -np.inf), [0.0]])
     ub = np.concatenate([np.minimum(radius, problem.hi - x), np.full(m + nr + 2, np.inf)])
     lsq = LeastSquares(K_SCALE / Kp, 1.0 - k0, iy, m) if family is None else None
-    step = StepRows(rows.matrix(nz), np.concatenate(rows.h), E, c, lb, ub, lsq)
+    step = StepRows(rows.matrix(nz), np.concatenate(rows.h), E, c, lb, ub, lsq, np.concatenate(rows.keys))
     return _used_points_only(step, n, m) if screen and lsq is None else step
 
 
@@ -1008,15 +1028,28 @@ def step_model_jacobian(J, K, reach, tolerance: float | None = None) -> sp.csr_m
         return J
     rows = np.repeat(np.arange(J.shape[0]), np.diff(J.indptr))
     influence = np.abs(J.data) * reach[J.indices] / K[rows]
-    order = np.lexsort((influence, rows))  # by row, then ascending influence
-    cumulative = np.cumsum(influence[order])
-    start = np.concatenate([[0.0], cumulative])[J.indptr[:-1]]  # the cumulative sum before each row
-    dropped = np.zeros(J.nnz, bool)
-    dropped[order] = cumulative - start[rows[order]] <= tolerance
+    dropped = _smallest_within(J.indptr.astype(np.int64), influence, float(tolerance))
     data = np.where(dropped, 0.0, J.data)
     out = sp.csr_matrix((data, J.indices.copy(), J.indptr.copy()), shape=J.shape)
     out.eliminate_zeros()
     return out
+
+
+@njit(cache=True, nogil=True)
+def _smallest_within(indptr, influence, tolerance):
+    """Per CSR row, the entries taken smallest first (ties in storage order) while their running sum of
+    influence stays within tolerance. The running sum is carried over the rows and the row's start
+    subtracted, as a cumulative sum over the rows' sorted entries would give it."""
+    dropped = np.zeros(len(influence), np.bool_)
+    total = 0.0
+    for i in range(len(indptr) - 1):
+        lo, hi = indptr[i], indptr[i + 1]
+        start = total
+        order = np.argsort(influence[lo:hi], kind="mergesort")
+        for k in order:
+            total += influence[lo + k]
+            dropped[lo + k] = total - start <= tolerance
+    return dropped
 
 
 def _used_points_only(step: StepRows, n: int, m: int) -> StepRows:
@@ -1025,13 +1058,39 @@ def _used_points_only(step: StepRows, n: int, m: int) -> StepRows:
     cols = np.concatenate([np.arange(n), n + used, np.arange(n + m, step.G.shape[1])])
     G = step.G.tocsc()[:, cols].tocsr()
     E = step.E[used][:, cols]
-    return StepRows(G, step.h, E, step.c[cols], step.lb[cols], step.ub[cols], None)
+    return StepRows(G, step.h, E, step.c[cols], step.lb[cols], step.ub[cols], None, step.key)
 
 
-def _solve_step(step: StepRows, x, reg: Regularisation):
-    """One step problem at x with cvxpy + Clarabel: minimise c.z (+ the rms term, + the regularisation
-    w/n ||(x + dx - x_ref)/x_ref||^2) s.t. G z <= h, E z = 0, lb <= z <= ub."""
-    z = cp.Variable(len(step.c))
+@dataclass(frozen=True)
+class SolvedStep:
+    """One solve of a step problem: z (None: no solution), the optimal value of c.z + the regularisation
+    (+ the rms term), and the status in cvxpy's words (optimal, optimal_inaccurate, infeasible, ...)."""
+
+    z: np.ndarray | None
+    value: float
+    status: str
+    iterations: int
+
+
+def _regularisation_quadratic(x, reg: Regularisation, n_z: int):
+    """The regularisation w/n ||(x + dx - x_ref)/x_ref||^2 over z = [dx, ...] as 1/2 z'Pz + q'z + constant."""
+    n = len(x)
+    weight = np.zeros(n_z)
+    q = np.zeros(n_z)
+    if not reg.weight:
+        return sp.csc_matrix((n_z, n_z)), q, 0.0
+    scale = 2.0 * reg.weight / n / reg.x_ref**2
+    weight[:n] = scale
+    q[:n] = scale * (x - reg.x_ref)
+    return sp.diags(weight, format="csc"), q, reg.weight / n * float(np.sum(((x - reg.x_ref) / reg.x_ref) ** 2))
+
+
+def step_problem_cvxpy(step: StepRows, x, reg: Regularisation) -> cp.Problem:
+    """The step problem at x stated in cvxpy: minimise c.z (+ the rms term, + the regularisation
+    w/n ||(x + dx - x_ref)/x_ref||^2) s.t. G z <= h, E z = 0, lb <= z <= ub. The statement that
+    solve_step_clarabel's conic data must equal (tests/test_step_rows.py); solve_convex(step_solver="cvxpy")
+    solves it."""
+    z = cp.Variable(len(step.c), name="z")
     obj = step.c @ z
     if reg.weight:
         n = len(x)
@@ -1042,13 +1101,183 @@ def _solve_step(step: StepRows, x, reg: Regularisation):
     lb, ub = step.lb, step.ub
     fl, fu = np.isfinite(lb), np.isfinite(ub)
     cons = [step.G @ z <= step.h, step.E @ z == 0, z[np.nonzero(fl)[0]] >= lb[fl], z[np.nonzero(fu)[0]] <= ub[fu]]
-    prob = cp.Problem(cp.Minimize(obj), cons)
+    return cp.Problem(cp.Minimize(obj), cons)
+
+
+def solve_step_cvxpy(step: StepRows, x, reg: Regularisation) -> SolvedStep:
+    """The step problem solved by Clarabel through cvxpy (step_problem_cvxpy). A failure of Clarabel is
+    returned as its status with z None, as solve_step_clarabel does."""
+    prob = step_problem_cvxpy(step, x, reg)
     # An inaccurate solve (cvxpy warns, status optimal_inaccurate) is not an error here: the caller keeps a step only if
     # the exact merit improves; the status is counted and reported instead of printed.
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-        prob.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
-    return prob, z
+        try:
+            prob.solve(solver=cp.CLARABEL, **clarabel_settings(step))
+        except cp.error.SolverError as exc:
+            return SolvedStep(None, np.nan, f"solver_error: {exc}", 0)
+    z = prob.variables()[0].value
+    return SolvedStep(None if z is None else np.asarray(z), float(prob.value) if z is not None else np.nan,
+                      prob.status, int(prob.solver_stats.num_iters or 0))
+
+
+# Clarabel's statuses in cvxpy's words (cvxpy's Clarabel interface); a solution is read only for the first two.
+_CLARABEL_STATUS = {"Solved": cp.OPTIMAL, "AlmostSolved": cp.OPTIMAL_INACCURATE, "PrimalInfeasible": cp.INFEASIBLE,
+                    "DualInfeasible": cp.UNBOUNDED, "AlmostPrimalInfeasible": cp.INFEASIBLE_INACCURATE,
+                    "AlmostDualInfeasible": cp.UNBOUNDED_INACCURATE, "MaxIterations": cp.USER_LIMIT,
+                    "MaxTime": cp.USER_LIMIT}
+
+
+def step_conic_data(step: StepRows, x, reg: Regularisation):
+    """The step problem as Clarabel's data (P, q, A, b, cones, constant): minimise 1/2 z'Pz + q'z + constant
+    s.t. A z + s = b, s in the cones, over z = [the step's z (, u)]: the zero cone for E z = 0, the
+    nonnegative cone for G z <= h and the finite bounds, and for the rms term an epigraph u >= ||W y - r||
+    (the second-order cone, cost 1/sqrt(m)). The same problem as step_problem_cvxpy, without cvxpy's
+    compilation (about 10 ms a solve on cn18, as much as Clarabel's own solve of a row-generation round)."""
+    n_step = len(step.c)
+    lsq = step.lsq
+    n_z = n_step + (lsq is not None)
+    P, q, constant = _regularisation_quadratic(x, reg, n_z)
+    q[:n_step] += step.c
+    fl, fu = np.flatnonzero(np.isfinite(step.lb)), np.flatnonzero(np.isfinite(step.ub))
+    identity = sp.identity(n_z, format="csr")
+    widen = (lambda M: sp.hstack([M, sp.csr_matrix((M.shape[0], 1))])) if lsq is not None else (lambda M: M)
+    blocks = [widen(step.E), widen(step.G), -identity[fl], identity[fu]]
+    b = [np.zeros(step.E.shape[0]), step.h, -step.lb[fl], step.ub[fu]]
+    cones = [clarabel.ZeroConeT(step.E.shape[0]), clarabel.NonnegativeConeT(len(step.h) + len(fl) + len(fu))]
+    if lsq is not None:  # s = [u; W y - r] in the second-order cone: A = [-e_u; -W at y], b = [0; -r]
+        rows = np.arange(lsq.count + 1)
+        cols = np.concatenate([[n_step], lsq.first + np.arange(lsq.count)])
+        blocks.append(sp.csr_matrix((-np.concatenate([[1.0], lsq.weight]), (rows, cols)), shape=(lsq.count + 1, n_z)))
+        b.append(np.concatenate([[0.0], -lsq.target]))
+        cones.append(clarabel.SecondOrderConeT(lsq.count + 1))
+        q[n_step] = 1.0 / np.sqrt(lsq.count)
+    return P, q, sp.vstack(blocks, format="csc"), np.concatenate(b), cones, constant
+
+
+def solve_step_clarabel(step: StepRows, x, reg: Regularisation) -> SolvedStep:
+    """The step problem solved by Clarabel on its conic data (step_conic_data), with clarabel_settings."""
+    P, q, A, b, cones, constant = step_conic_data(step, x, reg)
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    for name, value in clarabel_settings(step).items():
+        setattr(settings, name, value)
+    result = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+    status = _CLARABEL_STATUS.get(str(result.status), f"solver_error: {result.status}")
+    if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        return SolvedStep(None, np.nan, status, int(result.iterations))
+    z = np.asarray(result.x)[:len(step.c)]
+    return SolvedStep(z, float(result.obj_val) + constant, status, int(result.iterations))
+
+
+STEP_SOLVERS = {"clarabel": solve_step_clarabel, "cvxpy": solve_step_cvxpy}
+
+
+@dataclass(frozen=True)
+class StepSolution:
+    """One step problem solved (solve_step_rows): the pads' change dx ((kN/mm)/m; None: no solution), the
+    step model's optimal value, the status of the last solve, the solves, the rows of the last one, the
+    keys (StepRows.key) of the rows to start the next step from (_carried), Clarabel's interior-point
+    iterations over the solves, and z."""
+
+    dx: np.ndarray | None
+    value: float
+    status: str
+    solves: int
+    rows: int
+    binding: np.ndarray
+    interior_point_iterations: int
+    z: np.ndarray | None  # the whole step problem's variables at the solution (dx, every y, the levels, slack)
+
+
+# Row generation on the step problem (solve_step_rows). A row left out and violated by more than this at the
+# restricted solution joins the working set: Clarabel meets the rows it holds to its feasibility tolerance
+# (CLARABEL_SETTINGS, 1e-6), and a row is a deviation or the log of a ratio, so 1e-6 is 1e-4 %.
+ROW_GENERATION_TOL = 1e-6
+# Rows within this of binding at one step's solution start the next step's working set (measured on cn18:
+# 1e-4 holds 120-140 rows, 1e-3 about 300, of 8,400 after screening).
+BINDING_MARGIN = 1e-3
+# ... and the rows of its working set within this of binding: a row a step needed to hold its solution in
+# place tends to be needed again (cn18: the later steps then take one or two solves instead of two or three).
+KEPT_MARGIN = 1e-2
+ROW_GENERATION_SOLVES = 12  # restricted solves per step, at most; then the whole step problem is solved
+
+
+def _carried(residual: np.ndarray, working: np.ndarray) -> np.ndarray:
+    """The rows a step hands to the next (by key): within BINDING_MARGIN of binding, or in its working set
+    and within KEPT_MARGIN. residual: G z - h at the step's solution."""
+    return (residual >= -BINDING_MARGIN) | (working & (residual >= -KEPT_MARGIN))
+
+
+def _restricted(step: StepRows, keep: np.ndarray, n: int) -> StepRows:
+    """The step problem with only the rows `keep` (and, without an rms term, only the y they use)."""
+    sub = StepRows(step.G[keep], step.h[keep], step.E, step.c, step.lb, step.ub, step.lsq, step.key[keep])
+    return sub if step.lsq is not None else _used_points_only(sub, n, step.E.shape[0])
+
+
+def _whole_point(step: StepRows, n: int, z_restricted: np.ndarray) -> np.ndarray:
+    """z of the whole step problem at a restricted solution: its dx and levels, and every y = J dx (E z = 0)."""
+    tail = len(step.c) - n - step.E.shape[0]  # the rail levels a, t and the slack
+    dx = z_restricted[:n]
+    return np.concatenate([dx, step.E[:, :n] @ dx, z_restricted[len(z_restricted) - tail:]])
+
+
+def _first_rows(step: StepRows, n: int) -> np.ndarray:
+    """The rows a working set starts from without an earlier step: every constraint row without a level
+    that dx = 0 violates (h < 0), and for each free level (a rail's a_r, the objective's t) and each sign
+    of its coefficient the row that bounds it most at dx = 0 (the least h), so every level is bounded."""
+    G = step.G.tocsc()
+    levels = range(n + step.E.shape[0], len(step.c) - 1)  # every column after the y but the slack
+    keep = np.zeros(G.shape[0], bool)
+    has_level = np.zeros(G.shape[0], bool)
+    for j in levels:
+        r, v = G.indices[G.indptr[j]:G.indptr[j + 1]], G.data[G.indptr[j]:G.indptr[j + 1]]
+        has_level[r] = True
+        for side in (v > 0, v < 0):
+            if side.any():
+                keep[r[side][np.argmin(step.h[r[side]])]] = True
+    return keep | (~has_level & (step.h < 0))
+
+
+def solve_step_rows(step: StepRows, x, reg: Regularisation, start=None, solver: str = "clarabel") -> StepSolution:
+    """The step problem by row generation. It is solved on a working set of its rows (_first_rows, and the
+    rows whose keys are in `start`: those an earlier step handed on, _carried); every row left out is then
+    evaluated at the solution, the violated ones join the set, and it is solved again, until none is.
+    The restricted problem is a relaxation of the whole, so its optimum, once it meets every row, is the
+    whole problem's optimum (unique: the regularisation is strictly convex in dx): the same step as one
+    solve of every row, from a few small solves (on cn18 300-800 rows of 8,400). After
+    ROW_GENERATION_SOLVES restricted solves, or one without a solution (a relaxation can be unbounded),
+    the whole problem is solved. solver: a key of STEP_SOLVERS."""
+    solve = STEP_SOLVERS[solver]
+    n = len(x)
+    keep = _first_rows(step, n)
+    if start is not None:
+        keep |= np.isin(step.key, start)
+    iterations = 0
+    for solves in range(1, ROW_GENERATION_SOLVES + 1):
+        if keep.all():
+            break
+        solved = solve(_restricted(step, keep, n), x, reg)
+        iterations += solved.iterations
+        if solved.z is None:
+            break
+        whole = _whole_point(step, n, solved.z)
+        residual = step.G @ whole - step.h
+        violated = (residual > ROW_GENERATION_TOL) & ~keep
+        if not violated.any():
+            return StepSolution(whole[:n], solved.value, solved.status, solves, int(keep.sum()),
+                                step.key[_carried(residual, keep)], iterations, whole)
+        keep |= violated
+    else:
+        solves = ROW_GENERATION_SOLVES
+    solved = solve(step, x, reg)
+    iterations += solved.iterations
+    if solved.z is None:
+        return StepSolution(None, np.nan, solved.status, solves + 1, len(step.h), np.zeros(0, np.int64), iterations,
+                            None)
+    residual = step.G @ solved.z - step.h
+    return StepSolution(solved.z[:n], solved.value, solved.status, solves + 1, len(step.h),
+                        step.key[_carried(residual, np.ones(len(residual), bool))], iterations, solved.z)
 
 
 class _Merit:
@@ -1074,8 +1303,11 @@ def _stop_message(viol: float, predicted: float, phi: float, radius: float, tol:
 
 
 def solve_convex(problem: Problem, x0, max_iterations: int = 40, radius: float = 20.0, tol: float = 1e-3,
-                 progress=None) -> MethodResult:
-    """Sequential convex programming: at each step an LP (QP for rms) solved by Clarabel through cvxpy.
+                 progress=None, step_solver: str = "clarabel") -> MethodResult:
+    """Sequential convex programming: at each step a QP (an SOCP for rms; an LP plus the regularisation)
+    stated in cvxpy (step_problem_cvxpy) and solved by Clarabel, by row generation (solve_step_rows).
+    step_solver "clarabel" (the default) hands Clarabel the problem's conic data directly
+    (step_conic_data), "cvxpy" through cvxpy's compilation: the same problem, 10 ms more a solve.
 
     Upper stiffness bounds (K <= U) are imposed on the linearised compliance c = 1/K, which is convex in
     the pad moduli (K(k) is affine in k), so the linearisation under-estimates c and the step can only
@@ -1083,6 +1315,8 @@ def solve_convex(problem: Problem, x0, max_iterations: int = 40, radius: float =
     box trust region with an exact merit test keeps the steps honest. Stops on a small certified step:
     the predicted improvement below `tol` (relative) with the true constraints met, or the trust region
     below `tol` ((kN/mm)/m)."""
+    if step_solver not in STEP_SOLVERS:
+        raise InputError(f"unknown step solver '{step_solver}' ({' or '.join(STEP_SOLVERS)})", entry="step_solver")
     t0 = time.perf_counter()
     x = np.clip(np.asarray(x0, float), problem.lo, problem.hi)
     merit = _Merit(problem)
@@ -1090,21 +1324,20 @@ def solve_convex(problem: Problem, x0, max_iterations: int = 40, radius: float =
     history = [phi]
     iterations = 0
     inaccurate = 0
+    binding = None  # the rows the last step handed on (by key): the next step's working set starts from them
     message = "iteration limit"
     for it in range(max_iterations):
         iterations = it + 1
         e = problem.evaluate(x, gradient=True, sparse=problem.sparse_gradient)
-        try:
-            step_problem, z = _solve_step(step_rows(problem, e.K, e.dK, x, radius), x, problem.regularisation)
-        except cp.error.SolverError as exc:  # reported, not raised
-            message = f"Clarabel failed: {exc}"
+        solution = solve_step_rows(step_rows(problem, e.K, e.dK, x, radius), x, problem.regularisation, binding,
+                                   step_solver)
+        if solution.dx is None:  # Clarabel's failure is reported, not raised
+            message = f"step problem {solution.status}"
             break
-        if z.value is None:
-            message = f"step problem {step_problem.status}"
-            break
-        inaccurate += step_problem.status == cp.OPTIMAL_INACCURATE
-        step = np.clip(x + z.value[: problem.n], problem.lo, problem.hi) - x
-        predicted = phi - float(step_problem.value)
+        binding = solution.binding
+        inaccurate += solution.status == cp.OPTIMAL_INACCURATE
+        step = np.clip(x + solution.dx, problem.lo, problem.hi) - x
+        predicted = phi - solution.value
         phi_new, viol_new = merit(x + step)
         actual = phi - phi_new
         if actual > 0 and actual >= 0.1 * predicted:
