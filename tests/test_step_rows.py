@@ -106,7 +106,7 @@ def test_the_rows_a_step_starts_from_change_its_cost_not_its_value(cn18_step):
     step = step_rows(problem, e.K, e.dK, x, 20.0)
     plain = solve_step_rows(step, x, problem.regularisation)
     rng = np.random.default_rng(0)
-    for start in (plain.binding, rng.choice(step.key, len(step.key) // 2, replace=False), np.array([-5, 10**12])):
+    for start in (plain.carried, rng.choice(step.key, len(step.key) // 2, replace=False), np.array([-5, 10**12])):
         started = solve_step_rows(step, x, problem.regularisation, start)
         assert abs(started.value - plain.value) <= _two_solves_apart(plain.value)
 

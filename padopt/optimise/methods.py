@@ -1185,7 +1185,7 @@ class StepSolution:
     status: str
     solves: int
     rows: int
-    binding: np.ndarray
+    carried: np.ndarray
     interior_point_iterations: int
     z: np.ndarray | None  # the whole step problem's variables at the solution (dx, every y, the levels, slack)
 
@@ -1243,9 +1243,10 @@ def solve_step_rows(step: StepRows, x, reg: Regularisation, start=None, solver: 
     """The step problem by row generation. It is solved on a working set of its rows (_first_rows, and the
     rows whose keys are in `start`: those an earlier step handed on, _carried); every row left out is then
     evaluated at the solution, the violated ones join the set, and it is solved again, until none is.
-    The restricted problem is a relaxation of the whole, so its optimum, once it meets every row, is the
-    whole problem's optimum (unique: the regularisation is strictly convex in dx): the same step as one
-    solve of every row, from a few small solves (on cn18 300-800 rows of 8,400). After
+    The restricted problem is a relaxation of the whole, so its optimum, once it meets every row, is an
+    optimum of the whole problem: the same optimal value as one solve of every row within Clarabel's
+    tolerances, though not always the same dx (the regularisation is strictly convex in dx but too weak to
+    fix it to that accuracy), from a few small solves (on cn18 190-4,100 rows, median 680, of 2,900-8,500). After
     ROW_GENERATION_SOLVES restricted solves, or one without a solution (a relaxation can be unbounded),
     the whole problem is solved. solver: a key of STEP_SOLVERS."""
     solve = STEP_SOLVERS[solver]
@@ -1324,17 +1325,17 @@ def solve_convex(problem: Problem, x0, max_iterations: int = 40, radius: float =
     history = [phi]
     iterations = 0
     inaccurate = 0
-    binding = None  # the rows the last step handed on (by key): the next step's working set starts from them
+    carried = None  # the rows the last step handed on (by key): the next step's working set starts from them
     message = "iteration limit"
     for it in range(max_iterations):
         iterations = it + 1
         e = problem.evaluate(x, gradient=True, sparse=problem.sparse_gradient)
-        solution = solve_step_rows(step_rows(problem, e.K, e.dK, x, radius), x, problem.regularisation, binding,
+        solution = solve_step_rows(step_rows(problem, e.K, e.dK, x, radius), x, problem.regularisation, carried,
                                    step_solver)
         if solution.dx is None:  # Clarabel's failure is reported, not raised
             message = f"step problem {solution.status}"
             break
-        binding = solution.binding
+        carried = solution.carried
         inaccurate += solution.status == cp.OPTIMAL_INACCURATE
         step = np.clip(x + solution.dx, problem.lo, problem.hi) - x
         predicted = phi - solution.value
