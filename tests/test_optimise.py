@@ -53,7 +53,7 @@ from padopt.optimise.run import (
     rounded_limits,
     verification,
 )
-from padopt.optimise.search import UNPLACED, MeritCache, Placement, merged_runs, search_runs
+from padopt.optimise.search import UNPLACED, MeritCache, Placement, merged_runs, plate_vector_key, search_runs
 from padopt.workflows.optimise import optimise_to_folder
 
 STIFF_SLEEPER = 20
@@ -606,10 +606,22 @@ def test_a_warm_search_with_the_first_searchs_merits_takes_the_same_path_and_eva
         return warm, sum(evaluated)
 
     alone, n_alone = both(None)
-    shared, n_shared = both(MeritCache(cn18_evaluator, s))
+    cache = MeritCache(cn18_evaluator, s)
+    shared, n_shared = both(cache)
     assert shared.runs == alone.runs and np.array_equal(shared.values, alone.values)
     assert shared.merit == alone.merit
     assert n_shared < n_alone
+    assert {len(key) for key in cache.merits} == {16}  # a digest a vector, not its 2.5 kB
+
+
+def test_a_plate_vectors_key_is_its_value_to_the_last_bit():
+    x = np.linspace(20.0, 200.0, 309)
+    key = plate_vector_key(x)
+    assert plate_vector_key(x.copy()) == key
+    assert plate_vector_key(np.repeat(x, 2)[::2]) == key  # a strided view of the same values
+    one_ulp = x.copy()
+    one_ulp[100] = np.nextafter(one_ulp[100], np.inf)
+    assert plate_vector_key(one_ulp) != key
 
 
 def test_a_merit_cache_refuses_another_posing(cn18_evaluator):

@@ -10,6 +10,7 @@ two sleepers, which sleepers a class covers decides feasibility. Values in (kN/m
 """
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass, replace
 
@@ -90,10 +91,18 @@ class MeritCache:
     def __init__(self, evaluator: Evaluator, settings: Settings):
         self.evaluator = evaluator
         self.posing = _posing(settings)
-        self.merits: dict[bytes, float] = {}  # plate vector ((kN/mm)/m, float64 bytes) -> merit
+        self.merits: dict[bytes, float] = {}  # plate_vector_key -> merit
 
     def serves(self, evaluator: Evaluator, settings: Settings) -> bool:
         return evaluator is self.evaluator and _posing(settings) == self.posing
+
+
+def plate_vector_key(x: np.ndarray) -> bytes:
+    """The key of a plate vector in a MeritCache: the 128-bit BLAKE2b digest of its float64 bytes, 16 bytes
+    instead of the vector's 8 a plate (2.5 kB on cn18's 309 plates: the discrete step's 970 cached vectors
+    took 2.43 MB of keys, their digests 0.05 MB). Two different vectors share a key with probability 2^-128,
+    about 1e-30 over the pairs of 20,000 vectors, the size of a Pareto scan's cache."""
+    return hashlib.blake2b(np.ascontiguousarray(x, np.float64).tobytes(), digest_size=16).digest()
 
 
 def _posing(settings: Settings) -> tuple:
@@ -143,10 +152,11 @@ class _Search:
         repeats); the budget counts every state as before, so the search takes the same path."""
         self.evaluations += len(states)
         keys = [self.plate_vector(p, v) for p, v in states]
-        new = {x.tobytes(): x for x in keys if x.tobytes() not in self._scored}
-        for key, value in zip(new, self.problem.penalised_many(list(new.values()), SEARCH_WORKERS)):
-            self._scored[key] = value
-        return [self._scored[x.tobytes()] for x in keys]
+        names = [plate_vector_key(x) for x in keys]
+        new = {name: x for name, x in zip(names, keys) if name not in self._scored}
+        for name, value in zip(new, self.problem.penalised_many(list(new.values()), SEARCH_WORKERS)):
+            self._scored[name] = value
+        return [self._scored[name] for name in names]
 
     def valid(self, placements, r: int) -> bool:
         """Run r placed inside its sequence, at least min_run long, overlapping no other run."""
