@@ -45,6 +45,7 @@ from padopt.optimise.problem import (
     Settings,
     feasible,
     misses,
+    violation,
 )
 from padopt.optimise.run import (
     ClassValues,
@@ -290,6 +291,35 @@ def test_scipy_on_limits_it_cannot_meet_falls_back_to_its_elastic_mode_and_reach
     assert res.message.startswith("elastic")
     reference = problem.penalised(METHODS["convex"](problem, x0).x)
     assert problem.penalised(res.x) == pytest.approx(reference, rel=1e-3)
+
+
+def test_a_slsqp_round_that_finds_its_rows_incompatible_hands_over_to_the_elastic_mode(cn18_evaluator, monkeypatch):
+    """cn18's 4-class problem at ratio 1.40 (from the convex continuous optimum) cannot meet its limits: the
+    first round without slack ends "Inequality constraints incompatible" violating them, and the elastic
+    mode follows at once, from the same start, to the design it reached after five rounds before."""
+    import padopt.optimise.methods as methods
+    from padopt.optimise.classes import class_problem, continuous_problem, continuous_start, discretise
+
+    s = Settings(max_classes=4, ratio_max=1.4)
+    x_continuous = METHODS["convex"](continuous_problem(cn18_evaluator, s), continuous_start(cn18_evaluator, s)).x
+    runs = tuple(discretise(cn18_evaluator.layout, x_continuous, s.max_classes, s.min_run))
+    x0 = np.clip([run.value for run in runs], s.grid_lo, s.grid_hi)
+    statuses = []
+    real = methods.minimize
+    monkeypatch.setattr(methods, "minimize", lambda *a, **k: statuses.append(real(*a, **k)) or statuses[-1])
+    problem = class_problem(cn18_evaluator, s, runs)
+    res = METHODS["scipy"](problem, x0)
+    rounds_in_all = len(statuses)
+    assert res.message.startswith("elastic")
+    assert statuses[0].status in methods.SLSQP_CANNOT_MEET
+    with_slack = class_problem(cn18_evaluator, s, runs)
+    with methods.one_blas_thread(methods.NUMPY_BLAS):  # as solve_scipy runs it
+        alone = methods._working_set_slsqp(with_slack, np.clip(x0, with_slack.lo, with_slack.hi), True, 100,
+                                           methods.WORKING_FTOL, None)
+    elastic_rounds = len(statuses) - rounds_in_all
+    assert rounds_in_all == 1 + elastic_rounds  # one round without slack, then the elastic mode's own
+    assert problem.penalised(res.x) == with_slack.penalised(alone.x)
+    assert violation(problem.margins(problem.evaluate(res.x).K), relative=True) > 1e-3  # infeasible indeed
 
 
 def test_the_over_stiff_plate_violates_the_band_before_optimisation(stiff_problem):

@@ -295,6 +295,11 @@ OBJECTIVE_SCALE = 100.0
 # a working-set solve that ends with a relative violation above this is repeated in elastic mode (SLSQP meets
 # its rows to about its tolerance, so a feasible problem ends far below it)
 ELASTIC_RETRY_VIOLATION = 1e-6
+# SLSQP's exits that say its linearised rows cannot be met (4: "Inequality constraints incompatible", 8:
+# "Positive directional derivative for linesearch"): a round without slack that ends so, violating the
+# constraints, ends the attempt and the elastic mode follows at once. Further rounds only repeated it: on cn18
+# with 4 classes and ratio 1.40 five rounds took 3.5 s before the elastic mode's 0.3 s found the design.
+SLSQP_CANNOT_MEET = (4, 8)
 
 
 class _WorkingSetFunctions:
@@ -443,6 +448,10 @@ def _working_set_slsqp(problem: Problem, x, elastic: bool, max_iterations: int, 
         x, a, t, slack = fns.split(z)
         K = problem.evaluate(x).K
         g = row_values(rows, problem.deviation(K), np.log(K), a, t) - (rows.family < len(FAMILIES)) * slack
+        if not elastic and res.status in SLSQP_CANNOT_MEET and \
+                violation(problem.margins(K), relative=True) > ELASTIC_RETRY_VIOLATION:
+            message = f"{res.message}, constraints violated: elastic mode next ({round_ + 1} working set(s))"
+            break  # SLSQP found its linearised rows incompatible: more rounds only repeat it
         if not (g[~held] > FEASIBILITY_TOL).any():
             break
         held = _working(g, rows, held & (g >= -FEASIBILITY_TOL))  # the previous set's active rows stay
