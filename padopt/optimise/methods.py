@@ -405,7 +405,8 @@ def solve_scipy(problem: Problem, x0, max_iterations: int = 100, ftol: float | N
 
 
 def _solve_scipy_working_set(problem: Problem, x0, max_iterations: int, ftol: float, progress) -> MethodResult:
-    """SLSQP on a growing working set (_working_set_slsqp), again in elastic mode if it ends violating."""
+    """SLSQP on a growing working set (_working_set_slsqp), again in elastic mode if it ends violating (at
+    once when a round finds its rows incompatible, SLSQP_CANNOT_MEET)."""
     t0 = time.perf_counter()
     x = np.clip(np.asarray(x0, float), problem.lo, problem.hi)
     found = _working_set_slsqp(problem, x, False, max_iterations, ftol, progress)
@@ -1073,7 +1074,8 @@ def _used_points_only(step: StepRows, n: int, m: int) -> StepRows:
 @dataclass(frozen=True)
 class SolvedStep:
     """One solve of a step problem: z (None: no solution), the optimal value of c.z + the regularisation
-    (+ the rms term), and the status in cvxpy's words (optimal, optimal_inaccurate, infeasible, ...)."""
+    (+ the rms term), the status in cvxpy's words (optimal, optimal_inaccurate, infeasible, ...) and
+    Clarabel's interior-point iterations."""
 
     z: np.ndarray | None
     value: float
