@@ -32,8 +32,8 @@ def cn18_step(request, cn18_evaluator):
 
 
 # Clarabel meets the rows it holds to its feasibility tolerance (1e-6, relative to the data's scale, whose
-# largest entries here are the trust region's 20-80 (kN/mm)/m): measured at most 3e-7 on these steps.
-HELD_ROWS_TOL = 1e-6
+# largest entries here are the trust region's 20-80 (kN/mm)/m): measured at most 3.4e-10 on these steps.
+HELD_ROWS_TOL = ROW_GENERATION_TOL  # what the rows left out are held to; the held ones do better
 
 
 def _two_solves_apart(value: float) -> float:
@@ -65,7 +65,6 @@ def test_the_conic_data_is_the_cvxpy_statement_at_any_point(cn18_step):
         conic = 0.5 * zc @ (P @ zc) + q @ zc + constant
         assert conic == pytest.approx(cvx.objective.value, rel=1e-12)
         slack = b - A @ zc
-        me, mg = step.E.shape[0], len(step.h)
         fl, fu = np.isfinite(step.lb), np.isfinite(step.ub)
         expected = np.concatenate([-(step.E @ z), step.h - step.G @ z, z[fl] - step.lb[fl], step.ub[fu] - z[fu]])
         assert np.allclose(slack[:len(expected)], expected, rtol=1e-13, atol=1e-12)
