@@ -1265,11 +1265,10 @@ def solve_step_rows(step: StepRows, x, reg: Regularisation, start=None, solver: 
     keep = _first_rows(step, n)
     if start is not None:
         keep |= np.isin(step.key, start)
-    iterations = 0
-    for solves in range(1, ROW_GENERATION_SOLVES + 1):
-        if keep.all():
-            break
+    iterations, solves = 0, 0
+    while solves < ROW_GENERATION_SOLVES and not keep.all():
         solved = solve(_restricted(step, keep, n), x, reg)
+        solves += 1
         iterations += solved.iterations
         if solved.z is None:
             break
@@ -1280,8 +1279,6 @@ def solve_step_rows(step: StepRows, x, reg: Regularisation, start=None, solver: 
             return StepSolution(whole[:n], solved.value, solved.status, solves, int(keep.sum()),
                                 step.key[_carried(residual, keep)], iterations, whole)
         keep |= violated
-    else:
-        solves = ROW_GENERATION_SOLVES
     solved = solve(step, x, reg)
     iterations += solved.iterations
     if solved.z is None:
