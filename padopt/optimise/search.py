@@ -126,7 +126,7 @@ class _Search:
         self.sleeper_x = layout.sleeper_x
         self.max_evaluations = max_evaluations
         self.evaluations = 0  # states scored (the budget), repeats included
-        self._scored = (cache or MeritCache(evaluator, settings)).merits  # plate vector -> merit
+        self._scored = (cache or MeritCache(evaluator, settings)).merits  # plate_vector_key -> merit
 
     def budget_left(self) -> bool:
         return self.evaluations < self.max_evaluations
@@ -151,12 +151,12 @@ class _Search:
         A plate vector scored before is not evaluated again (a quarter of the search's states on cn18 are
         repeats); the budget counts every state as before, so the search takes the same path."""
         self.evaluations += len(states)
-        keys = [self.plate_vector(p, v) for p, v in states]
-        names = [plate_vector_key(x) for x in keys]
-        new = {name: x for name, x in zip(names, keys) if name not in self._scored}
-        for name, value in zip(new, self.problem.penalised_many(list(new.values()), SEARCH_WORKERS)):
-            self._scored[name] = value
-        return [self._scored[name] for name in names]
+        vectors = [self.plate_vector(p, v) for p, v in states]
+        keys = [plate_vector_key(x) for x in vectors]
+        new = {key: x for key, x in zip(keys, vectors) if key not in self._scored}
+        for key, value in zip(new, self.problem.penalised_many(list(new.values()), SEARCH_WORKERS)):
+            self._scored[key] = value
+        return [self._scored[key] for key in keys]
 
     def valid(self, placements, r: int) -> bool:
         """Run r placed inside its sequence, at least min_run long, overlapping no other run."""
