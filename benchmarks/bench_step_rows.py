@@ -35,19 +35,14 @@ POSINGS = {"maxdev": Settings(), "ratio": Settings(objective="ratio"), "rms": Se
 VARIANTS = ("whole_cvxpy", "whole_clarabel", "rows_cvxpy", "rows_clarabel")  # the first: the path before
 
 
-def _whole_step(step, x, reg, start=None, solver="clarabel"):
-    """One solve of every row (the path before row generation), as a StepSolution."""
-    solved = methods.STEP_SOLVERS[solver](step, x, reg)
-    dx = None if solved.z is None else solved.z[:len(x)]
-    return methods.StepSolution(dx, solved.value, solved.status, 1, len(step.h), np.zeros(0, np.int64),
-                                solved.iterations, solved.z)
-
-
 def stage(ev, settings: Settings, variant: str) -> dict:
     """The convex continuous stage in one variant: wall, evaluation time, steps, solves, rows, iterations."""
     rows_or_whole, solver = variant.split("_")
     solves, rows, iterations = [], [], []
-    inner = methods.solve_step_rows if rows_or_whole == "rows" else _whole_step
+    inner = methods.solve_step_rows
+    # "whole": no restricted solve, so every step is one solve of every row (the path before row generation,
+    # plus the few milliseconds a stage of choosing the first rows and the rows to hand on)
+    limit = methods.ROW_GENERATION_SOLVES if rows_or_whole == "rows" else 0
 
     def counted(step, x, reg, start=None, step_solver="clarabel"):
         solution = inner(step, x, reg, start, step_solver)
@@ -58,7 +53,8 @@ def stage(ev, settings: Settings, variant: str) -> dict:
 
     problem = continuous_problem(ev, settings)
     x0 = continuous_start(ev, settings)
-    with mock.patch.object(methods, "solve_step_rows", counted):
+    with mock.patch.object(methods, "solve_step_rows", counted), \
+            mock.patch.object(methods, "ROW_GENERATION_SOLVES", limit):
         t = time.perf_counter()
         result = methods.solve_convex(problem, x0, step_solver=solver)
         wall = time.perf_counter() - t
