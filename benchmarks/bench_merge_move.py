@@ -45,7 +45,7 @@ def main(argv=None) -> None:
     print("| method | discrete stage without merges (s) | with merges (s) | ratio | max dev. without (%) | with (%) |")
     print("|---|---|---|---|---|---|")
     for method in a.methods:
-        x_continuous = continuous_stage(ev, settings, method).result.x
+        x_continuous = continuous_stage(ev, settings, method).x_plates
         times = {False: [], True: []}
         dev = {}
         for _ in range(a.repeats):

@@ -39,7 +39,7 @@ from padopt.fe.full import FullModel, superlu_inverse_diagonal, W
 from padopt.layout.load import load_layout
 from padopt.optimise.classes import class_problem, continuous_problem, continuous_start, discretise
 from padopt.optimise.problem import GRADIENT_TOLERANCE, Settings, violation
-from padopt.optimise.run import StudyFullModel, verification
+from padopt.optimise.run import StudyFullModel, continuous_stage, verification
 from machine_info import machine
 
 
@@ -183,7 +183,7 @@ def elastic_classes(ev, repeats: int) -> dict:
     """IPOPT on cn18's 6-class problem (the segmentation of the convex continuous optimum; the default ratio
     limit cannot be met): hard rows (elastic=False, before this change) against the elastic formulation."""
     s = Settings()
-    x_continuous = methods.solve_convex(continuous_problem(ev, s), continuous_start(ev, s)).x
+    x_continuous = continuous_stage(ev, s, "convex").x_plates
     runs = tuple(discretise(ev.layout, x_continuous, s.max_classes, s.min_run))
     x0 = np.clip([r.value for r in runs], s.grid_lo, s.grid_hi)
     out = {True: [], False: []}

@@ -16,7 +16,7 @@ from padopt.optimise.run import continuous_stage, design_classes
 def main() -> None:
     ev = Evaluator(load_layout("cn18"))
     s = Settings()
-    x = continuous_stage(ev, s, "scipy").result.x
+    x = continuous_stage(ev, s, "scipy").x_plates
     for stall in (10**9, 5, 10**9, 5):
         M.STALL_ITERATIONS = stall
         t = time.perf_counter()

@@ -36,10 +36,8 @@ from padopt.fe.condense import RowCondensation
 from padopt.fe.evaluator import Evaluator
 from padopt.files import write_text_atomic
 from padopt.layout.load import load_layout
-from padopt.optimise.classes import continuous_problem, continuous_start
-from padopt.optimise.methods import solve_convex
 from padopt.optimise.problem import SCALE, Problem, Settings
-from padopt.optimise.run import design_classes
+from padopt.optimise.run import continuous_stage, design_classes
 from machine_info import machine
 
 
@@ -190,7 +188,7 @@ def main():
     a = ap.parse_args()
     ev = Evaluator(load_layout("cn18"))
     s = Settings()
-    x = solve_convex(continuous_problem(ev, s), continuous_start(ev, s)).x
+    x = continuous_stage(ev, s, "convex").x_plates
     calls, repeats = (20, 1) if a.quick else (a.calls, a.repeats)
     out = {"machine": machine(), "evaluation": evaluation_times(ev, calls),
            "resumed_factor": resumed_factor_times(ev, x, 1 if a.quick else max(repeats, 3))}

@@ -282,7 +282,8 @@ def cmd_optimise(args) -> int:
     from padopt.workflows.optimise import robust_request
 
     settings = Settings(band=args.band, ratio_max=args.ratio_max, max_classes=args.max_classes,
-                        grid_step=args.grid, min_run=args.min_run, objective=args.objective)
+                        grid_step=args.grid, min_run=args.min_run, objective=args.objective,
+                        continuous_variables=args.continuous_variables)
     robust = None if args.robust is None else robust_request(args.robust, args.layout, args.robust_train,
                                                              args.robust_check, args.robust_quantile)
     out = _out_dir(args.out)
@@ -570,6 +571,9 @@ def build_parser() -> argparse.ArgumentParser:
     op.add_argument("--min-run", type=_ranged(int, 1, 50), default=3, help="shortest sleeper range of a class (default 3)")
     op.add_argument("--objective", choices=("maxdev", "rms", "ratio"), default="maxdev",
                     help="minimise the max deviation from ordinary track (maxdev), its rms, or the variation ratio")
+    op.add_argument("--continuous-variables", choices=("sleeper", "plate"), default="sleeper",
+                    help="the continuous stage's pads: one per plate kind and sleeper, as the classes have "
+                         "(sleeper, the default), or one per plate")
     _out_option(op, "folder for design.json, summary.json, pad_table.csv, profiles.png", required=True)
     op.add_argument("--global", dest="global_search", action="store_true",
                     help="scipy: differential evolution over the class values")

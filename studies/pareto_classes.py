@@ -53,7 +53,7 @@ def main():
     if cont_file.exists():
         x_cont = np.load(cont_file)
     else:
-        x_cont = continuous_stage(ev, base, a.method).result.x
+        x_cont = continuous_stage(ev, base, a.method).x_plates
         np.save(cont_file, x_cont)
     cache = MeritCache(ev, base)  # every N has the same posing: a design scored for one N is not scored again
     for n in range(1, a.max + 1):

@@ -19,11 +19,15 @@ def problem_and_points(cn18_evaluator):
     return problem, x0, x1
 
 
-def test_the_kept_gradient_holds_under_a_third_of_the_window(problem_and_points):
-    problem, x0, _ = problem_and_points
+@pytest.mark.parametrize("variables, share", [("plate", 0.30), ("sleeper", 0.50)])
+def test_the_kept_gradient_holds_a_fraction_of_the_window(cn18_evaluator, variables, share):
+    """On cn18: 45,100 of 173,400 entries per design plate (26 %), 39,100 of 88,800 per plate kind and
+    sleeper (44 %: a pad over several plates reaches more points above the tolerance)."""
+    problem = continuous_problem(cn18_evaluator, Settings(continuous_variables=variables))
+    x0 = np.random.default_rng(11).uniform(60.0, 160.0, problem.n)
     kept = problem.evaluate(x0, gradient=True, sparse=True).dK
     window = problem.evaluate(x0, gradient=True, sparse=True, kept_only=False).dK
-    assert kept.nnz <= 0.3 * window.nnz
+    assert kept.nnz <= share * window.nnz
 
 
 def _influence(problem, x):

@@ -294,16 +294,18 @@ def test_scipy_on_limits_it_cannot_meet_falls_back_to_its_elastic_mode_and_reach
 
 
 def test_a_slsqp_round_that_finds_its_rows_incompatible_hands_over_to_the_elastic_mode(cn18_evaluator, monkeypatch):
-    """cn18's 4-class problem at ratio 1.40 (from the convex continuous optimum) cannot meet its limits: the
-    first round without slack ends "Inequality constraints incompatible" violating them, and the elastic
-    mode follows at once, from the same start, to the design it reached after five rounds before."""
+    """cn18's 4-class problem at ratio 1.40 (the classes of the convex continuous optimum over the design
+    plates, as data) cannot meet its limits: the first round without slack ends "Inequality constraints
+    incompatible" violating them, and the elastic mode follows at once, from the same start, to the design
+    it reached after five rounds before."""
     import padopt.optimise.methods as methods
-    from padopt.optimise.classes import class_problem, continuous_problem, continuous_start, discretise
+    from padopt.optimise.classes import class_problem, class_run
 
     s = Settings(max_classes=4, ratio_max=1.4)
-    x_continuous = METHODS["convex"](continuous_problem(cn18_evaluator, s), continuous_start(cn18_evaluator, s)).x
-    runs = tuple(discretise(cn18_evaluator.layout, x_continuous, s.max_classes, s.min_run))
-    x0 = np.clip([run.value for run in runs], s.grid_lo, s.grid_hi)
+    table = (("closure+closure", 89, 91, 40.9), ("stock+switch", 13, 58, 93.1), ("wing+point", 98, 103, 47.9),
+             ("wing+point", 104, 106, 23.4))
+    runs = tuple(class_run(cn18_evaluator.layout, *row) for row in table)
+    x0 = np.array([row[3] for row in table])
     statuses = []
     real = methods.minimize
     monkeypatch.setattr(methods, "minimize", lambda *a, **k: statuses.append(real(*a, **k)) or statuses[-1])

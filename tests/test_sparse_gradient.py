@@ -87,7 +87,7 @@ def test_a_class_map_reading_some_plates_only_gets_only_their_columns(cn18_evalu
     """The per-plate map of the optimiser (design plates only): the plates' pattern leaves the approach
     plates' columns empty, and the result is the full gradient's columns of the design plates."""
     ev = cn18_evaluator
-    problem = continuous_problem(ev, Settings())
+    problem = continuous_problem(ev, Settings(continuous_variables="plate"))
     x = np.random.default_rng(3).uniform(60.0, 160.0, problem.n)
     dK = problem.evaluate(x, gradient=True, sparse=True, kept_only=False).dK
     k = problem.moduli(x)
@@ -138,7 +138,7 @@ def test_the_methods_give_the_same_rows_and_aggregates_from_the_sparse_gradient(
     from padopt.optimise import problem as problem_module
     from padopt.optimise.methods import entries_at, nonzero_pattern, smooth_aggregates, step_rows
 
-    problem = continuous_problem(cn18_evaluator, Settings())
+    problem = continuous_problem(cn18_evaluator, Settings(continuous_variables="plate"))
     x = np.random.default_rng(6).uniform(60.0, 160.0, problem.n)
     sparse = problem.evaluate(x, gradient=True, sparse=True, kept_only=False)  # the whole window
     dense = problem.evaluate(x, gradient=True)

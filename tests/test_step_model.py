@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from padopt.optimise.classes import class_problem, continuous_problem, continuous_start, discretise
+from padopt.optimise.classes import class_problem, class_run, continuous_problem, continuous_start, discretise
 from padopt.optimise.methods import (
     STEP_MODEL_TOLERANCE,
     solve_step_clarabel,
@@ -90,13 +90,18 @@ def test_the_truncated_step_problem_has_the_whole_models_optimal_value_within_th
 
 
 # ---- IPOPT's class problem in elastic mode -------------------------------------------------------------
+# cn18's 6 classes from the convex continuous optimum over the design plates (the sixth session's code), as
+# data: (plate kind, first sleeper, last sleeper, value (kN/mm)/m). The default ratio limit cannot be met.
+INFEASIBLE_CLASSES = (("closure+closure", 89, 91, 40.9), ("single", 60, 78, 130.1), ("stock+switch", 13, 58, 93.1),
+                      ("wing+point", 98, 103, 47.9), ("wing+point", 104, 106, 23.4), ("wing+point", 111, 113, 30.1))
+
+
 @pytest.fixture(scope="module")
 def infeasible_class_problem(cn18_evaluator):
-    """cn18's 6-class problem from the convex continuous optimum: the default ratio limit cannot be met."""
+    """cn18's 6-class problem of INFEASIBLE_CLASSES, started at their values."""
     s = Settings()
-    continuous = solve_convex(continuous_problem(cn18_evaluator, s), continuous_start(cn18_evaluator, s))
-    runs = tuple(discretise(cn18_evaluator.layout, continuous.x, s.max_classes, s.min_run))
-    x0 = np.clip([run.value for run in runs], s.grid_lo, s.grid_hi)
+    runs = tuple(class_run(cn18_evaluator.layout, *row) for row in INFEASIBLE_CLASSES)
+    x0 = np.array([row[3] for row in INFEASIBLE_CLASSES])
     return (lambda: class_problem(cn18_evaluator, s, runs)), x0
 
 
@@ -104,8 +109,8 @@ def test_ipopt_ends_an_infeasible_class_problem_at_a_least_violation_point_of_th
     """The elastic slack turns infeasibility into a least-violation optimum (IPOPT succeeds instead of
     detecting infeasibility). The convex method's exact-merit trust region, started there, finds nothing
     better, and from IPOPT's start it ends within its stopping tolerance (1e-3 of the merit) of IPOPT's
-    merit. The class problem is not convex (the ratio rows are in log K): on cn18 the two end 1.4e-4
-    apart at neighbouring least-violation points, 2.9e-4 apart in the violation."""
+    merit. The class problem is not convex (the ratio rows are in log K): on these classes the two end 1.9e-4
+    apart at neighbouring least-violation points (0.222751 and 0.222709), 3.8e-4 apart in the violation."""
     make, x0 = infeasible_class_problem
     ipopt_problem, convex_problem, polish_problem = make(), make(), make()
     ipopt = solve_casadi(ipopt_problem, x0)

@@ -43,6 +43,15 @@ class SleeperSequence:
         return tuple(c for group in self.columns[first:last + 1] for c in group)
 
 
+def class_run(layout: Layout, kind: str, first_sleeper: int, last_sleeper: int, value: float) -> Run:
+    """The Run of `value` ((kN/mm)/m) on the plates of `kind` on sleepers first..last (inclusive) among the
+    design plates."""
+    plates, kinds = design_plates(layout), layout.plate_kinds()
+    columns = tuple(c for c, j in enumerate(plates)
+                    if kinds[j] == kind and first_sleeper <= layout.plates[j].sleeper <= last_sleeper)
+    return Run(kind, first_sleeper, last_sleeper, float(value), columns)
+
+
 def default_moduli(layout: Layout) -> np.ndarray:
     """Pads of plates in no class: the ordinary-track fastener (50 kN/mm with the 200 kN/mm rail pad),
     per plate, as the reference's Table 2 does for its unnamed plates (N/m per m)."""
@@ -68,16 +77,55 @@ def sleeper_sequences(layout: Layout, plates: np.ndarray) -> list[SleeperSequenc
     return out
 
 
+def sleeper_groups(layout: Layout, plates: np.ndarray) -> tuple[sp.csr_matrix, tuple[str, ...]]:
+    """(the len(plates) x groups 0/1 matrix, the groups' names): one group per plate kind and sleeper, the
+    plates of that kind on that sleeper (in sleeper_sequences order). Every class design is uniform on
+    each group: a class run covers all the plates of its kind on each of its sleepers."""
+    columns, names = [], []
+    for seq in sleeper_sequences(layout, plates):
+        columns += [list(c) for c in seq.columns]
+        names += [f"{seq.kind} sleeper {n}" for n in seq.sleepers]
+    sizes = [len(c) for c in columns]
+    matrix = sp.csr_matrix((np.ones(sum(sizes)), (np.concatenate(columns), np.repeat(np.arange(len(columns)), sizes))),
+                           shape=(len(plates), len(columns)))
+    return matrix, tuple(names)
+
+
 def continuous_problem(evaluator: Evaluator, settings: Settings) -> Problem:
-    """One variable per design plate, pulled (REGULARISATION) towards the ordinary pad."""
+    """The continuous stage's Problem, pulled (REGULARISATION) towards the ordinary pad, every plate alike.
+    Its variables (settings.continuous_variables): "sleeper", one per plate kind and sleeper (sleeper_groups),
+    the freedom of the class designs, so that the continuous optimum is their relaxation; or "plate", one
+    per design plate, a freedom that no class design has."""
     plates = design_plates(evaluator.layout)
     x_ref = np.clip(default_moduli(evaluator.layout)[plates] / SCALE, settings.grid_lo, settings.grid_hi)
-    return Problem(evaluator, settings, regularisation=Regularisation(REGULARISATION, x_ref))
+    if settings.continuous_variables == "plate":
+        return Problem(evaluator, settings, regularisation=Regularisation(REGULARISATION, x_ref))
+    groups, names = sleeper_groups(evaluator.layout, plates)
+    placed = sp.csr_matrix((np.ones(len(plates)), (plates, np.arange(len(plates)))),
+                           shape=(evaluator.model.n_plates, len(plates)))
+    # the plates' own pull, sum over a group's plates j of ((x - r_j)/r_j)^2 / n_plates, is
+    # share ((x - r)/r)^2 + a constant with r = B/A and share = B^2/(A n_plates), A = sum 1/r_j^2, B = sum 1/r_j
+    A, B = groups.T @ x_ref**-2.0, groups.T @ (1.0 / x_ref)
+    return Problem(evaluator, settings, variable_map(evaluator, placed @ groups, None, names),
+                   regularisation=Regularisation(REGULARISATION, B / A, B**2 / (A * len(plates))))
 
 
 def continuous_start(evaluator: Evaluator, settings: Settings) -> np.ndarray:
-    """The layout's own pads on the design plates ((kN/mm)/m), inside the grid's range."""
-    return np.clip(evaluator.k0[design_plates(evaluator.layout)] / SCALE, settings.grid_lo, settings.grid_hi)
+    """The layout's own pads ((kN/mm)/m, inside the grid's range) in the variables of continuous_problem:
+    per design plate, or each group's mean."""
+    plates = design_plates(evaluator.layout)
+    x = np.clip(evaluator.k0[plates] / SCALE, settings.grid_lo, settings.grid_hi)
+    if settings.continuous_variables == "plate":
+        return x
+    groups, _ = sleeper_groups(evaluator.layout, plates)
+    return (groups.T @ x) / np.asarray(groups.sum(axis=0)).ravel()
+
+
+def design_plate_values(problem: Problem, x) -> np.ndarray:
+    """The pads ((kN/mm)/m) that x gives the design plates (design_plates order) of a Problem that covers
+    every design plate (the continuous problem in either of its variables)."""
+    plates = design_plates(problem.layout)
+    return np.asarray(problem.class_map.matrix[plates] @ np.asarray(x, float)).ravel()
 
 
 def discretise(layout: Layout, x_plates: np.ndarray, max_classes: int, min_run: int) -> list[Run]:

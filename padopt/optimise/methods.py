@@ -659,7 +659,8 @@ def _casadi_objective(problem: Problem, x, dev, t):
     f = ca.sqrt(ca.sumsqr(dev) / dev.numel() + 1e-12) if problem.objective.family is None else t
     reg = problem.regularisation
     if reg.weight:
-        f = f + reg.weight * ca.sumsqr((x - ca.DM(reg.x_ref)) / ca.DM(reg.x_ref)) / problem.n
+        r = (x - ca.DM(reg.x_ref)) / ca.DM(reg.x_ref)
+        f = f + reg.weight * ca.dot(ca.DM(reg.shares()), r * r)
     return f
 
 
@@ -1084,28 +1085,30 @@ class SolvedStep:
 
 
 def _regularisation_quadratic(x, reg: Regularisation, n_z: int):
-    """The regularisation w/n ||(x + dx - x_ref)/x_ref||^2 over z = [dx, ...] as 1/2 z'Pz + q'z + constant."""
+    """The regularisation w sum_i share_i ((x + dx - x_ref)/x_ref)_i^2 over z = [dx, ...] as
+    1/2 z'Pz + q'z + constant."""
     n = len(x)
     weight = np.zeros(n_z)
     q = np.zeros(n_z)
     if not reg.weight:
         return sp.csc_matrix((n_z, n_z)), q, 0.0
-    scale = 2.0 * reg.weight / n / reg.x_ref**2
+    share = reg.shares()
+    scale = 2.0 * reg.weight * share / reg.x_ref**2
     weight[:n] = scale
     q[:n] = scale * (x - reg.x_ref)
-    return sp.diags(weight, format="csc"), q, reg.weight / n * float(np.sum(((x - reg.x_ref) / reg.x_ref) ** 2))
+    return sp.diags(weight, format="csc"), q, reg.weight * float(np.sum(share * ((x - reg.x_ref) / reg.x_ref) ** 2))
 
 
 def step_problem_cvxpy(step: StepRows, x, reg: Regularisation) -> cp.Problem:
     """The step problem at x stated in cvxpy: minimise c.z (+ the rms term, + the regularisation
-    w/n ||(x + dx - x_ref)/x_ref||^2) s.t. G z <= h, E z = 0, lb <= z <= ub. The statement that
+    w sum_i share_i ((x + dx - x_ref)/x_ref)_i^2) s.t. G z <= h, E z = 0, lb <= z <= ub. The statement that
     solve_step_clarabel's conic data must equal (tests/test_step_rows.py); solve_convex(step_solver="cvxpy")
     solves it."""
     z = cp.Variable(len(step.c), name="z")
     obj = step.c @ z
     if reg.weight:
         n = len(x)
-        obj = obj + reg.weight * cp.sum_squares(cp.multiply(1.0 / reg.x_ref, x + z[:n] - reg.x_ref)) / n
+        obj = obj + reg.weight * cp.sum_squares(cp.multiply(np.sqrt(reg.shares()) / reg.x_ref, x + z[:n] - reg.x_ref))
     if step.lsq is not None:  # rms of the linearised deviation: ||(K + y)/Kp - 1|| / sqrt(m)
         q = step.lsq
         obj = obj + cp.norm(cp.multiply(q.weight, z[q.first:q.first + q.count]) - q.target, 2) / np.sqrt(q.count)

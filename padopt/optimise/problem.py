@@ -51,6 +51,7 @@ OBJECTIVES = {"maxdev": Objective("maxdev", "band"), "rms": Objective("rms", Non
               "ratio": Objective("ratio", "variation")}
 
 
+CONTINUOUS_VARIABLES = ("sleeper", "plate")
 NEVER_BINDS = 10.0  # a band or ratio limit that no design reaches (1000 %)
 # from this many variables on (one per plate) the methods read dK/dx as a sparse matrix: each pad reaches only
 # the points within the gradient window, so the matrix is banded and its memory linear in the track length
@@ -97,11 +98,15 @@ class Settings:
     grid_hi: float = 200.0  # (kN/mm)/m
     min_run: int = 3
     objective: str = "maxdev"
+    # the continuous stage's variables: one per plate kind and sleeper (the class designs' own freedom, the
+    # default) or one per design plate (padopt.optimise.classes.continuous_problem)
+    continuous_variables: str = "sleeper"
 
     def __post_init__(self):
         checks = [("band", self.band is None or self.band > 0), ("ratio_max", self.ratio_max > 1), ("max_classes", self.max_classes >= 0),
                   ("grid", 0 < self.grid_step and 0 < self.grid_lo < self.grid_hi), ("min_run", self.min_run >= 1),
-                  ("objective", self.objective in OBJECTIVES)]
+                  ("objective", self.objective in OBJECTIVES),
+                  ("continuous_variables", self.continuous_variables in CONTINUOUS_VARIABLES)]
         for name, ok in checks:
             if not ok:
                 raise InputError(f"invalid value ({getattr(self, name, None) if name != 'grid' else 'step/lo/hi'})",
@@ -115,10 +120,18 @@ class Settings:
 
 @dataclass(frozen=True)
 class Regularisation:
-    """weight/n * sum((x - x_ref)/x_ref)^2: a pull towards reference pads (x_ref in (kN/mm)/m)."""
+    """weight * sum_i share_i ((x_i - x_ref_i)/x_ref_i)^2: a pull towards reference pads (x_ref in (kN/mm)/m).
+    share: each variable's part of the pull (None: 1/n each; a variable that sets the pads of several plates
+    takes their part, so that every plate is pulled alike: classes.continuous_problem)."""
 
     weight: float
     x_ref: np.ndarray
+    share: np.ndarray | None = None
+
+    def shares(self) -> np.ndarray:
+        """share, or 1/n for each of the n variables."""
+        n = len(self.x_ref)
+        return np.full(n, 1.0 / n) if self.share is None else np.asarray(self.share, float)
 
 
 @dataclass(frozen=True)
@@ -272,7 +285,8 @@ class Problem:
         if reg.weight == 0.0:
             return 0.0, np.zeros(self.n)
         r = (np.asarray(x, float) - reg.x_ref) / reg.x_ref
-        return float(reg.weight * np.mean(r**2)), 2.0 * reg.weight * r / (reg.x_ref * self.n)
+        share = reg.shares()
+        return float(reg.weight * np.sum(share * r**2)), 2.0 * reg.weight * share * r / reg.x_ref
 
     # ---- evaluation ---------------------------------------------------------------------------------
     def moduli(self, x) -> np.ndarray:

@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.optimize import minimize
 
-from padopt.design.model import Design, design_plates
+from padopt.design.model import Design
 from padopt.design.scatter import (
     ScatterModel,
     dimensions,
@@ -41,7 +41,7 @@ from padopt.design.scatter import (
 from padopt.errors import InputError
 from padopt.fe.evaluator import Evaluator
 from padopt.layout.model import Layout
-from padopt.optimise.classes import Run, class_problem, to_design
+from padopt.optimise.classes import Run, class_problem, class_run, to_design
 from padopt.optimise.problem import PENALTY, SCALE, Problem, Settings
 
 CHECK_SEED_OFFSET = 1_000_003  # the check's samples: the model's seed plus this, never the training ones
@@ -82,16 +82,12 @@ def runs_of(design: Design, layout: Layout) -> list[Run]:
     """The class runs of a one-kind-per-assignment design (the optimiser's own designs) on `layout`, each with
     its plates as positions in design_plates(layout)."""
     values = {c.id: c.pad_modulus / SCALE for c in design.classes}
-    plates, kinds = design_plates(layout), layout.plate_kinds()
-    sleepers = np.array([layout.plates[j].sleeper for j in plates])
     runs = []
     for a in design.assignments:
         if len(a.kinds) != 1:
             raise InputError("a robust design needs one plate kind per assignment (an optimised design)",
                              entry=f"assignment {a.class_id}")
-        columns = tuple(int(c) for c in np.nonzero((sleepers >= a.first_sleeper) & (sleepers <= a.last_sleeper))[0]
-                        if kinds[plates[c]] == a.kinds[0])
-        runs.append(Run(a.kinds[0], a.first_sleeper, a.last_sleeper, values[a.class_id], columns))
+        runs.append(class_run(layout, a.kinds[0], a.first_sleeper, a.last_sleeper, values[a.class_id]))
     return runs
 
 

@@ -28,6 +28,7 @@ from padopt.optimise.classes import (
     class_problem,
     continuous_problem,
     continuous_start,
+    design_plate_values,
     discretise,
     to_design,
 )
@@ -48,9 +49,15 @@ def _quiet(message: str) -> None:
 # ---- stage results ----------------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class ContinuousResult:
-    problem: Problem  # one variable per design plate, regularised
+    problem: Problem  # the continuous problem (classes.continuous_problem), regularised
     result: MethodResult
     wall_s: float
+
+    @property
+    def x_plates(self) -> np.ndarray:
+        """The continuous optimum per design plate ((kN/mm)/m, design_plates order), what the discrete step
+        reads, whatever the problem's variables."""
+        return design_plate_values(self.problem, self.result.x)
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,7 +122,8 @@ class Study:
 # ---- stages ----------------------------------------------------------------------------------------------
 def continuous_stage(evaluator: Evaluator, settings: Settings, method: str, progress=None,
                      problem: Problem | None = None) -> ContinuousResult:
-    """One pad per design plate (regularised towards the ordinary pad), from the layout's own pads.
+    """The continuous optimum (regularised towards the ordinary pad; one pad per plate kind and sleeper, or per
+    design plate: settings.continuous_variables), from the layout's own pads.
     problem: the continuous problem, if already built (continuous_problem(evaluator, settings))."""
     say = progress or _quiet
     t0 = time.perf_counter()
@@ -446,7 +454,7 @@ def optimise(evaluator: Evaluator, method: str = "convex", settings: Settings | 
     cont = continuous_stage(evaluator, settings, method, say, problem)
     stages = {"continuous": cont.wall_s}
     t_stage = time.perf_counter()
-    final = design_classes(evaluator, settings, cont.result.x, method, say, global_search, second_start)
+    final = design_classes(evaluator, settings, cont.x_plates, method, say, global_search, second_start)
     stages["discrete"] = time.perf_counter() - t_stage
     design = to_design(final.runs, final.values, name or f"optimised-{method}", settings)
     head = _design_report(evaluator, final, design)
@@ -468,7 +476,7 @@ def optimise(evaluator: Evaluator, method: str = "convex", settings: Settings | 
         if relax:
             say(f"{method}: infeasible; searching the tightest feasible band and ratio")
             t_stage = time.perf_counter()
-            r = relaxation_stage(evaluator, settings, cont.result.x, method, final, full_check, say, shared)
+            r = relaxation_stage(evaluator, settings, cont.x_plates, method, final, full_check, say, shared)
             design_r = to_design(r.design.runs, r.design.values, f"{design.name}-relaxed", r.settings)
             summary["tightest_feasible"] = entry = _relaxed_entry(evaluator, r, design_r)
             relaxed = OptimisedDesign(design_r, {"method": method, "settings": asdict(r.settings), **entry})
