@@ -571,9 +571,9 @@ def build_parser() -> argparse.ArgumentParser:
     op.add_argument("--min-run", type=_ranged(int, 1, 50), default=3, help="shortest sleeper range of a class (default 3)")
     op.add_argument("--objective", choices=("maxdev", "rms", "ratio"), default="maxdev",
                     help="minimise the max deviation from ordinary track (maxdev), its rms, or the variation ratio")
-    op.add_argument("--continuous-variables", choices=("sleeper", "plate"), default="sleeper",
-                    help="the continuous stage's pads: one per plate kind and sleeper, as the classes have "
-                         "(sleeper, the default), or one per plate")
+    op.add_argument("--continuous-variables", choices=("plate", "sleeper"), default=None,
+                    help="the continuous stage's pads: one per design plate (plate), or one per plate kind and "
+                         "sleeper, as the classes have (sleeper); default: sleeper for scipy, plate otherwise")
     _out_option(op, "folder for design.json, summary.json, pad_table.csv, profiles.png", required=True)
     op.add_argument("--global", dest="global_search", action="store_true",
                     help="scipy: differential evolution over the class values")

@@ -9,6 +9,7 @@ from taylor import assert_taylor
 
 from padopt.design.model import design_plates
 from padopt.errors import InputError
+from padopt.fe.evaluator import Evaluator
 from padopt.optimise.classes import (
     continuous_problem,
     continuous_start,
@@ -18,8 +19,14 @@ from padopt.optimise.classes import (
 )
 from padopt.optimise.methods import METHODS
 from padopt.optimise.problem import Problem, Regularisation, Settings
+from padopt.optimise.run import continuous_stage, for_method
 
-SLEEPER, PLATE = Settings(), Settings(continuous_variables="plate")
+SLEEPER, PLATE = Settings(continuous_variables="sleeper"), Settings()
+
+
+@pytest.fixture(scope="module")
+def stiff_evaluator(one_stiff_pad):
+    return Evaluator(one_stiff_pad[0])
 
 
 @pytest.fixture(scope="module")
@@ -43,10 +50,24 @@ def test_every_design_plate_is_in_one_group_of_one_plate_kind_on_one_sleeper(cn1
         assert len({kinds[j] for j in members}) == 1 and len({lay.plates[j].sleeper for j in members}) == 1
 
 
-def test_the_default_is_one_pad_per_plate_kind_and_sleeper(both):
+def test_a_problem_built_without_a_method_has_one_pad_per_design_plate(both, cn18_evaluator):
     sleeper, plate = both
-    assert Settings().continuous_variables == "sleeper"
-    assert (sleeper.n, plate.n) == (164, 309)
+    assert Settings().continuous_variables is None
+    assert continuous_problem(cn18_evaluator, Settings()).n == plate.n == 309 and sleeper.n == 164
+
+
+@pytest.mark.parametrize("method, variables", [("scipy", "sleeper"), ("casadi", "plate"), ("convex", "plate")])
+def test_each_method_takes_its_own_variables_where_the_settings_name_none(method, variables):
+    assert for_method(Settings(), method).continuous_variables == variables
+    for named in ("plate", "sleeper"):
+        assert for_method(Settings(continuous_variables=named), method).continuous_variables == named
+
+
+def test_scipys_continuous_stage_has_one_pad_per_plate_kind_and_sleeper(stiff_evaluator):
+    stage = continuous_stage(stiff_evaluator, Settings(band=0.10), "scipy")
+    groups, _ = sleeper_groups(stiff_evaluator.layout, design_plates(stiff_evaluator.layout))
+    assert stage.problem.n == groups.shape[1] < groups.shape[0]
+    assert np.array_equal(stage.x_plates, groups @ stage.result.x)
 
 
 def test_a_sleeper_pad_gives_each_of_its_plates_the_same_stiffness_as_the_plate_problem(both):

@@ -93,12 +93,12 @@ def sleeper_groups(layout: Layout, plates: np.ndarray) -> tuple[sp.csr_matrix, t
 
 def continuous_problem(evaluator: Evaluator, settings: Settings) -> Problem:
     """The continuous stage's Problem, pulled (REGULARISATION) towards the ordinary pad, every plate alike.
-    Its variables (settings.continuous_variables): "sleeper", one per plate kind and sleeper (sleeper_groups),
-    the freedom of the class designs, so that the continuous optimum is their relaxation; or "plate", one
-    per design plate, a freedom that no class design has."""
+    Its variables (settings.continuous_variables): "plate" (also for None), one per design plate; or
+    "sleeper", one per plate kind and sleeper (sleeper_groups), the freedom of the class designs, so that
+    the continuous optimum is their relaxation (assumption O4)."""
     plates = design_plates(evaluator.layout)
     x_ref = np.clip(default_moduli(evaluator.layout)[plates] / SCALE, settings.grid_lo, settings.grid_hi)
-    if settings.continuous_variables == "plate":
+    if settings.continuous_variables != "sleeper":
         return Problem(evaluator, settings, regularisation=Regularisation(REGULARISATION, x_ref))
     groups, names = sleeper_groups(evaluator.layout, plates)
     placed = sp.csr_matrix((np.ones(len(plates)), (plates, np.arange(len(plates)))),
@@ -115,7 +115,7 @@ def continuous_start(evaluator: Evaluator, settings: Settings) -> np.ndarray:
     per design plate, or each group's mean."""
     plates = design_plates(evaluator.layout)
     x = np.clip(evaluator.k0[plates] / SCALE, settings.grid_lo, settings.grid_hi)
-    if settings.continuous_variables == "plate":
+    if settings.continuous_variables != "sleeper":
         return x
     groups, _ = sleeper_groups(evaluator.layout, plates)
     return (groups.T @ x) / np.asarray(groups.sum(axis=0)).ravel()

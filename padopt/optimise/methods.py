@@ -1373,3 +1373,9 @@ def solve_convex(problem: Problem, x0, max_iterations: int = 40, radius: float =
 
 
 METHODS = {"scipy": solve_scipy, "casadi": solve_casadi, "convex": solve_convex}
+# each method's continuous-stage variables where the study names none (Settings.continuous_variables None,
+# assumption O4): SLSQP's dense least-squares subproblem costs in proportion to its rows times its
+# variables squared, so SciPy takes one pad per plate kind and sleeper (164 on cn18 instead of 309: its stage
+# 1.4 times faster, to the same design on the default posing); IPOPT's and Clarabel's sparse factorisations
+# gain nothing from fewer columns, and keep one pad per design plate (benchmarks/RESULTS.md, seventh session)
+CONTINUOUS_VARIABLES = {"scipy": "sleeper", "casadi": "plate", "convex": "plate"}

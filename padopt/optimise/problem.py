@@ -51,7 +51,7 @@ OBJECTIVES = {"maxdev": Objective("maxdev", "band"), "rms": Objective("rms", Non
               "ratio": Objective("ratio", "variation")}
 
 
-CONTINUOUS_VARIABLES = ("sleeper", "plate")
+CONTINUOUS_VARIABLES = ("plate", "sleeper")
 NEVER_BINDS = 10.0  # a band or ratio limit that no design reaches (1000 %)
 # from this many variables on (one per plate) the methods read dK/dx as a sparse matrix: each pad reaches only
 # the points within the gradient window, so the matrix is banded and its memory linear in the track length
@@ -98,15 +98,16 @@ class Settings:
     grid_hi: float = 200.0  # (kN/mm)/m
     min_run: int = 3
     objective: str = "maxdev"
-    # the continuous stage's variables: one per plate kind and sleeper (the class designs' own freedom, the
-    # default) or one per design plate (padopt.optimise.classes.continuous_problem)
-    continuous_variables: str = "sleeper"
+    # the continuous stage's variables: "plate", one per design plate, or "sleeper", one per plate kind and
+    # sleeper (the class designs' own freedom; padopt.optimise.classes.continuous_problem, assumption O4);
+    # None: the method's own (methods.CONTINUOUS_VARIABLES: sleeper for scipy), "plate" without a method
+    continuous_variables: str | None = None
 
     def __post_init__(self):
         checks = [("band", self.band is None or self.band > 0), ("ratio_max", self.ratio_max > 1), ("max_classes", self.max_classes >= 0),
                   ("grid", 0 < self.grid_step and 0 < self.grid_lo < self.grid_hi), ("min_run", self.min_run >= 1),
                   ("objective", self.objective in OBJECTIVES),
-                  ("continuous_variables", self.continuous_variables in CONTINUOUS_VARIABLES)]
+                  ("continuous_variables", self.continuous_variables in (None, *CONTINUOUS_VARIABLES))]
         for name, ok in checks:
             if not ok:
                 raise InputError(f"invalid value ({getattr(self, name, None) if name != 'grid' else 'step/lo/hi'})",

@@ -1,6 +1,6 @@
 """The optimisation study as composable stages, each returning a frozen result:
 
-    continuous_stage   pads per plate, by the chosen method, from the layout's own pads
+    continuous_stage   pads per plate (or per plate kind and sleeper), by the chosen method, from the layout's own pads
     class_stage        at most N classes: exact segmentation, class values with the ranges fixed, the grid
     local_search       class ranges and values together on the exact objective (padopt.optimise.search)
     relaxation_stage   if the limits cannot be met: the tightest limits the classes can meet, and that design
@@ -32,7 +32,7 @@ from padopt.optimise.classes import (
     discretise,
     to_design,
 )
-from padopt.optimise.methods import METHODS, MethodResult, solve_global
+from padopt.optimise.methods import CONTINUOUS_VARIABLES, METHODS, MethodResult, solve_global
 from padopt.optimise.problem import NEVER_BINDS, SCALE, Problem, Settings, feasible, misses
 import padopt.optimise.search as search_module
 from padopt.optimise.search import MeritCache, SearchResult, search_runs
@@ -120,6 +120,13 @@ class Study:
 
 
 # ---- stages ----------------------------------------------------------------------------------------------
+def for_method(settings: Settings, method: str) -> Settings:
+    """settings with the method's own continuous-stage variables if they name none (CONTINUOUS_VARIABLES)."""
+    if settings.continuous_variables is not None or method not in CONTINUOUS_VARIABLES:
+        return settings
+    return replace(settings, continuous_variables=CONTINUOUS_VARIABLES[method])
+
+
 def continuous_stage(evaluator: Evaluator, settings: Settings, method: str, progress=None,
                      problem: Problem | None = None) -> ContinuousResult:
     """The continuous optimum (regularised towards the ordinary pad; one pad per plate kind and sleeper, or per
@@ -127,8 +134,10 @@ def continuous_stage(evaluator: Evaluator, settings: Settings, method: str, prog
     problem: the continuous problem, if already built (continuous_problem(evaluator, settings))."""
     say = progress or _quiet
     t0 = time.perf_counter()
+    settings = for_method(settings, method)
     problem = continuous_problem(evaluator, settings) if problem is None else problem
-    say(f"{method}: continuous problem, {problem.n} plate pads, {len(problem.points)} points")
+    pads = "pads per plate kind and sleeper" if settings.continuous_variables == "sleeper" else "plate pads"
+    say(f"{method}: continuous problem, {problem.n} {pads}, {len(problem.points)} points")
     result = METHODS[method](problem, continuous_start(evaluator, settings), progress=say)
     return ContinuousResult(problem, result, time.perf_counter() - t0)
 
@@ -446,7 +455,7 @@ def optimise(evaluator: Evaluator, method: str = "convex", settings: Settings | 
     thread of its own from the start (StudyFullModel.prefetch), else at the first re-check."""
     if method not in METHODS:
         raise InputError(f"unknown method '{method}' (one of {', '.join(METHODS)})", entry="--method")
-    settings = settings or Settings()
+    settings = for_method(settings or Settings(), method)
     say = progress or _quiet
     t0 = time.perf_counter()
     problem = continuous_problem(evaluator, settings)
