@@ -733,3 +733,47 @@ def test_without_a_band_an_unreachable_ratio_is_relaxed_and_the_band_stays_free(
     t = study.summary["tightest_feasible"]
     assert t["band"] is None and t["ratio_max"] > s.ratio_max and t["feasible"]
     assert study.relaxed.summary["settings"]["band"] is None
+
+
+# ---- the linearised rows of a working set -----------------------------------------------------------------
+def test_the_linearised_violation_is_the_least_uniform_shortfall_within_the_bounds():
+    """Rows 1 + d <= s and 0.5 - d <= s: the least s is min over the bounds of max(1 + d, 0.5 - d), 1 at
+    d = 0 for 0 <= d <= 2, and 0.75 at d = -0.25 where d may be negative."""
+    from padopt.optimise.methods import linearised_violation
+
+    J = np.array([[1.0], [-1.0]])
+    g = np.array([1.0, 0.5])
+    assert linearised_violation(g, J, np.array([True, True]), np.array([0.0]), np.array([2.0])) == pytest.approx(1.0)
+    # without the lower bound the two rows meet at d = -0.25, short by 0.75 each
+    assert linearised_violation(g, J, np.array([True, True]), np.array([-5.0]), np.array([2.0])) == pytest.approx(0.75)
+    # rows that a step within the bounds meets: no shortfall
+    assert linearised_violation(np.array([1.0]), np.array([[-1.0]]), np.array([True]), np.array([-2.0]),
+                                np.array([2.0])) == pytest.approx(0.0, abs=1e-12)
+    # a row without relaxation that no step within the bounds meets
+    assert linearised_violation(np.array([3.0]), np.array([[-1.0]]), np.array([False]), np.array([-2.0]),
+                                np.array([2.0])) == np.inf
+
+
+def test_a_round_whose_linearised_rows_cannot_be_met_hands_over_to_the_elastic_mode_before_slsqp(cn18_evaluator,
+                                                                                                 monkeypatch):
+    """cn18 per plate kind and sleeper at band 0.03 and ratio 1.10 (limits no design meets): the second
+    working set, linearised at its start, cannot be met within the bounds, so the attempt without slack ends
+    there (one SLSQP run), and the elastic mode's result is the one it reaches alone from the same start."""
+    import padopt.optimise.methods as methods
+    from padopt.optimise.classes import continuous_problem, continuous_start
+
+    s = Settings(band=0.03, ratio_max=1.10, continuous_variables="sleeper")
+    problem = continuous_problem(cn18_evaluator, s)
+    x0 = continuous_start(cn18_evaluator, s)
+    runs = []
+    real = methods.minimize
+    monkeypatch.setattr(methods, "minimize", lambda *a, **k: runs.append(real(*a, **k)) or runs[-1])
+    with methods.one_blas_thread(methods.NUMPY_BLAS):
+        hard = methods._working_set_slsqp(problem, x0, False, 100, methods.WORKING_FTOL, None)
+    assert len(runs) == 1 and "cannot be met within the bounds" in hard.message
+    res = METHODS["scipy"](problem, x0)
+    assert res.message.startswith("elastic")
+    alone = continuous_problem(cn18_evaluator, s)
+    with methods.one_blas_thread(methods.NUMPY_BLAS):
+        elastic = methods._working_set_slsqp(alone, x0, True, 100, methods.WORKING_FTOL, None)
+    assert problem.penalised(res.x) == alone.penalised(elastic.x)

@@ -9,6 +9,7 @@ report progress through an optional callback and return a MethodResult; none cha
 """
 from __future__ import annotations
 
+import math
 import os
 import threading
 import time
@@ -21,7 +22,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 from numba import njit
-from scipy.optimize import differential_evolution, minimize
+from scipy.optimize import differential_evolution, linprog, minimize
 
 from padopt.errors import InputError
 from padopt.optimise.blas import CASADI_BLAS, NUMPY_BLAS, one_blas_thread
@@ -300,6 +301,22 @@ ELASTIC_RETRY_VIOLATION = 1e-6
 # constraints, ends the attempt and the elastic mode follows at once. Further rounds only repeated it: on cn18
 # with 4 classes and ratio 1.40 five rounds took 3.5 s before the elastic mode's 0.3 s found the design.
 SLSQP_CANNOT_MEET = (4, 8)
+# the same test before a round after the first without slack: when its rows, linearised at its start, cannot
+# be met within the bounds (linearised_violation above this), SLSQP would relax its subproblems and crawl (on
+# cn18 at band 0.03 and ratio 1.10, per sleeper, one such round took 22 iterations and 20 s, 0.9 s an
+# iteration against 70 ms where the limits can be met), so the elastic mode follows at once. Where the limits
+# can be met, the rounds after the first start at 0 on cn18 (the first, far from them, does not: not tested)
+INCOMPATIBLE_ROWS_TOL = 1e-6
+
+
+def linearised_violation(g: np.ndarray, J: np.ndarray, relaxed: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    """The least s >= 0 for which some step d, lo <= d <= hi, meets g + J d <= s on the rows `relaxed` (bool)
+    and g + J d <= 0 on the others (a linear programme, scipy.optimize.linprog with HiGHS): 0 when the
+    linearised rows can be met within the bounds; inf when not even the others can."""
+    n = J.shape[1]
+    res = linprog(np.r_[np.zeros(n), 1.0], A_ub=np.hstack([J, -np.asarray(relaxed, float)[:, None]]), b_ub=-g,
+                  bounds=np.column_stack([np.r_[lo, 0.0], np.r_[hi, np.inf]]), method="highs")
+    return float(res.x[-1]) if res.status == 0 else math.inf
 
 
 class _WorkingSetFunctions:
@@ -438,6 +455,12 @@ def _working_set_slsqp(problem: Problem, x, elastic: bool, max_iterations: int, 
     for round_ in range(WORKING_ROUNDS):
         working = np.flatnonzero(held)
         fns = _WorkingSetFunctions(problem, rows, working, elastic)
+        if round_ and not elastic:  # (the round's first evaluation, which SLSQP then reads from fns)
+            short = linearised_violation(-fns.constraints(z), -fns.jacobian(z), fns.on_slack > 0, lo - z, hi - z)
+            if short > INCOMPATIBLE_ROWS_TOL:
+                message = (f"the rows of working set {round_ + 1}, linearised, cannot be met within the bounds "
+                           f"(short by {short:.3g}): elastic mode next")
+                break
         res = minimize(fns.objective, z, jac=True, method="SLSQP", bounds=list(zip(lo, hi)),
                        constraints=[{"type": "ineq", "fun": fns.constraints, "jac": fns.jacobian}],
                        callback=_StallStop(problem, history, progress, f"scipy SLSQP, {len(working)} rows",
