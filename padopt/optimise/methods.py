@@ -1401,4 +1401,4 @@ METHODS = {"scipy": solve_scipy, "casadi": solve_casadi, "convex": solve_convex}
 # variables squared, so SciPy takes one pad per plate kind and sleeper (164 on cn18 instead of 309: its stage
 # 1.4 times faster, to the same design on the default posing); IPOPT's and Clarabel's sparse factorisations
 # gain nothing from fewer columns, and keep one pad per design plate (benchmarks/RESULTS.md, seventh session)
-CONTINUOUS_VARIABLES = {"scipy": "sleeper", "casadi": "plate", "convex": "plate"}
+DEFAULT_CONTINUOUS_VARIABLES = {"scipy": "sleeper", "casadi": "plate", "convex": "plate"}

@@ -100,7 +100,7 @@ class Settings:
     objective: str = "maxdev"
     # the continuous stage's variables: "plate", one per design plate, or "sleeper", one per plate kind and
     # sleeper (the class designs' own freedom; padopt.optimise.classes.continuous_problem, assumption O4);
-    # None: the method's own (methods.CONTINUOUS_VARIABLES: sleeper for scipy), "plate" without a method
+    # None: the method's own (methods.DEFAULT_CONTINUOUS_VARIABLES: sleeper for scipy), "plate" without a method
     continuous_variables: str | None = None
 
     def __post_init__(self):

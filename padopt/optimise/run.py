@@ -32,7 +32,7 @@ from padopt.optimise.classes import (
     discretise,
     to_design,
 )
-from padopt.optimise.methods import CONTINUOUS_VARIABLES, METHODS, MethodResult, solve_global
+from padopt.optimise.methods import DEFAULT_CONTINUOUS_VARIABLES, METHODS, MethodResult, solve_global
 from padopt.optimise.problem import NEVER_BINDS, SCALE, Problem, Settings, feasible, misses
 import padopt.optimise.search as search_module
 from padopt.optimise.search import MeritCache, SearchResult, search_runs
@@ -121,10 +121,10 @@ class Study:
 
 # ---- stages ----------------------------------------------------------------------------------------------
 def for_method(settings: Settings, method: str) -> Settings:
-    """settings with the method's own continuous-stage variables if they name none (CONTINUOUS_VARIABLES)."""
-    if settings.continuous_variables is not None or method not in CONTINUOUS_VARIABLES:
+    """settings with the method's own continuous-stage variables (DEFAULT_CONTINUOUS_VARIABLES) if they name none."""
+    if settings.continuous_variables is not None or method not in DEFAULT_CONTINUOUS_VARIABLES:
         return settings
-    return replace(settings, continuous_variables=CONTINUOUS_VARIABLES[method])
+    return replace(settings, continuous_variables=DEFAULT_CONTINUOUS_VARIABLES[method])
 
 
 def continuous_stage(evaluator: Evaluator, settings: Settings, method: str, progress=None,
