@@ -1115,11 +1115,9 @@ def _regularisation_quadratic(x, reg: Regularisation, n_z: int):
     q = np.zeros(n_z)
     if not reg.weight:
         return sp.csc_matrix((n_z, n_z)), q, 0.0
-    share = reg.shares()
-    scale = 2.0 * reg.weight * share / reg.x_ref**2
-    weight[:n] = scale
-    q[:n] = scale * (x - reg.x_ref)
-    return sp.diags(weight, format="csc"), q, reg.weight * float(np.sum(share * ((x - reg.x_ref) / reg.x_ref) ** 2))
+    value, q[:n] = reg.term(x)  # the quadratic's value and gradient at dx = 0
+    weight[:n] = reg.curvature()
+    return sp.diags(weight, format="csc"), q, value
 
 
 def step_problem_cvxpy(step: StepRows, x, reg: Regularisation) -> cp.Problem:

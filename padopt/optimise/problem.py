@@ -134,6 +134,18 @@ class Regularisation:
         n = len(self.x_ref)
         return np.full(n, 1.0 / n) if self.share is None else np.asarray(self.share, float)
 
+    def term(self, x) -> tuple[float, np.ndarray]:
+        """(value, gradient) at x ((kN/mm)/m)."""
+        if self.weight == 0.0:
+            return 0.0, np.zeros(len(self.x_ref))
+        share = self.shares()
+        r = (np.asarray(x, float) - self.x_ref) / self.x_ref
+        return float(self.weight * np.sum(share * r**2)), 2.0 * self.weight * share * r / self.x_ref
+
+    def curvature(self) -> np.ndarray:
+        """The Hessian's diagonal (the Hessian is diagonal and constant)."""
+        return 2.0 * self.weight * self.shares() / self.x_ref**2
+
 
 @dataclass(frozen=True)
 class KeptEntries:
@@ -282,12 +294,7 @@ class Problem:
 
     def regularisation_term(self, x) -> tuple[float, np.ndarray]:
         """(value, gradient) of the regularisation term."""
-        reg = self.regularisation
-        if reg.weight == 0.0:
-            return 0.0, np.zeros(self.n)
-        r = (np.asarray(x, float) - reg.x_ref) / reg.x_ref
-        share = reg.shares()
-        return float(reg.weight * np.sum(share * r**2)), 2.0 * reg.weight * share * r / reg.x_ref
+        return self.regularisation.term(x)
 
     # ---- evaluation ---------------------------------------------------------------------------------
     def moduli(self, x) -> np.ndarray:
